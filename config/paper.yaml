@@ -1,0 +1,62 @@
+# The paper's two-stage planetary gear train (Li, Wu, Zhang, Nonlinear Dyn. 75,
+# 2014, Tables 1 and 2) as specified in MODEL.md, with the stage-1/stage-2 mesh
+# frequency ratio the paper states (5.571) and k_a = 50 N/m as printed.
+#
+# A ROS 2 parameter file: `--ros-args --params-file config/paper.yaml`.
+# The same file is read by `gear-dynamics --config config/paper.yaml`.
+# Units: SI unless the comment names a dimensionless quantity.
+# Per-stage lists hold one entry per stage, stage 1 (input) first.
+sim_node:
+  ros__parameters:
+    # ---- operating point (what the paper sweeps) ----
+    xi: 0.1                  # mesh damping ratio, dimensionless, one value for all meshes
+    omega_m: 1.06            # Omega_1 = w_m1 / w_d, stage-1 dimensionless mesh frequency
+    backlash: 1.0            # bbar = b / b_c, dimensionless half clearance, all meshes
+    torque_in: 0.0           # T_in on sun 1, N m (the paper gives no load)
+    balance_load: true       # true: T_out chosen so the net rigid-mode force vanishes
+    torque_out: 0.0          # T_out on the last carrier, N m (used only if balance_load is false)
+
+    # ---- geometry and inertia (Table 1), one entry per stage ----
+    planets: [3, 4]                          # N_n, planets per stage
+    sun_teeth: [14, 17]                      # Z_s
+    planet_teeth: [25, 21]                   # Z_p (not used by the torsional model; kept for tooth tracking)
+    ring_teeth: [64, 59]                     # Z_r
+    sun_inertia: [6.355e-4, 0.009]           # I_s, kg m^2
+    planet_inertia: [0.005, 0.013]           # I_p, kg m^2 (each planet)
+    ring_inertia: [1.67, 3.35]               # I_r, kg m^2 (ring fixed; enters c_rp only)
+    carrier_inertia: [0.053, 3.276]          # I_ce, kg m^2: Table 1's I_c taken as I_ce (no planet mass given)
+    sun_base_radius: [0.033, 0.048]          # r_bs, m
+    planet_base_radius: [0.058, 0.059]       # r_bp, m
+    ring_base_radius: [0.150, 0.166]         # r_br, m
+    carrier_radius: [0.092, 0.107]           # r_bc, m: Table 1 values, not r_bs + r_bp
+
+    # ---- mesh stiffness and excitation (Table 2, Eqs. 5-7) ----
+    k_sp: [4.5e+8, 4.1e+8]                     # k_m,sp mean sun-planet mesh stiffness, N/m
+    k_rp: [5.1e+8, 4.4e+8]                     # k_m,rp mean ring-planet mesh stiffness, N/m
+    k_a_sp: [50.0, 50.0]                     # k_a,sp stiffness fluctuation amplitude, N/m (as printed)
+    k_a_rp: [50.0, 50.0]                     # k_a,rp stiffness fluctuation amplitude, N/m (as printed)
+    k_a_ratio: 0.0                           # k_a / k_m, dimensionless; if > 0 it replaces k_a_sp and k_a_rp
+    shaft_stiffness: [1.0e+9]                 # K12 between carrier n and sun n+1, N/m (one per stage joint)
+    shaft_damping: [0.0]                     # viscous damping of that shaft, N s/m (the paper has none)
+    nominal_clearance: 5.0e-6                # b_c, m (scale of every dimensionless displacement)
+    error_amplitude: 1.5                     # Ebar = E / b_c, dimensionless, all meshes
+
+    # ---- stage frequency ratio (MODEL.md section 3) ----
+    frequency_ratio_mode: "given"            # "given": use frequency_ratio; "geometric": from tooth counts
+    frequency_ratio: [5.571]                 # w_m(n) / w_m(n+1), dimensionless, one per stage joint
+
+    # ---- planet phasing (Parker 2000; the paper gives no values) ----
+    planet_phasing: "sequential"             # "sequential": psi_i = 2 pi (i-1)/N; "in_phase": all psi_i = 0
+    gamma_sr: [0.0, 0.0]                     # ring-to-sun mesh phase offset per stage, rad
+    stiffness_phase_offset: 0.0              # phi_k - phi_e for every mesh, rad
+
+    # ---- initial state (Figs. 3-12), dimensionless, channel order ----
+    initial_x: [0.0, 0.0, 0.0, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    initial_xdot: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+    # ---- numerics ----
+    sample_rate: 51200.0                     # output samples per second of simulated time, Hz
+    max_step: 0.25                           # largest RK4 step, dimensionless tau (3 steps per sample at 51.2 kHz)
+    contact_method: "locate"                 # backlash contact changes: "locate" (step cut at each located
+                                             # crossing, 4th order) or "plain" (RK4 on g(x), 2nd order)
+    transient_periods: 800                   # stage-1 mesh periods integrated before recording

@@ -1,0 +1,271 @@
+"""Streaming stepper: owns the state, advances by output samples.
+
+``MeshStepper.advance(n)`` returns the next n samples of the 15 (in general
+``num_coordinates``) dimensionless mesh displacements and velocities, plus the
+Poincare events (stage-1 mesh phase = 2 pi k) that fell in that span. Between
+calls, ``omega_m``, ``xi`` and ``backlash`` may change: the mesh phases are
+integrated, so every signal stays continuous.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.parameters import GearTrainParameters, ParameterError, check_value
+from ..model.train import SHAFT, GearTrain, build_train
+from . import kernel
+
+#: a dimensionless |x| or |x'| beyond this is taken as divergence
+DIVERGENCE_LIMIT = 1e6
+#: contact changes located within one nominal step before the rest is taken as is
+MAX_SPLITS_PER_STEP = 64
+
+
+@dataclass
+class SampleBlock:
+    """Samples and Poincare events of one advance() call (all dimensionless)."""
+
+    tau: np.ndarray  # (n,)
+    x: np.ndarray  # (n, coordinates) xbar
+    xdot: np.ndarray  # (n, coordinates) dxbar/dtau
+    poincare_tau: np.ndarray  # (events,)
+    poincare_x: np.ndarray  # (events, coordinates)
+    poincare_xdot: np.ndarray  # (events, coordinates)
+    diverged: bool = False
+
+    def __len__(self) -> int:
+        return len(self.tau)
+
+
+@dataclass
+class StepperStats:
+    steps: int = 0  # accepted steps (including cut ones)
+    trials: int = 0  # RK4 steps computed, including those redone at a crossing
+    crossings: int = 0  # contact changes located
+    grazes: int = 0  # crossings at the very start of a step (mode switched in place)
+    restarts: int = 0  # divergence restarts
+    extra: dict = field(default_factory=dict)
+
+
+class MeshStepper:
+    """The model of one parameter set, integrated in body coordinates."""
+
+    def __init__(self, params: GearTrainParameters, sample_rate: float | None = None):
+        self.train: GearTrain = build_train(params)
+        self.params = params
+        self.sample_rate = float(sample_rate if sample_rate is not None else params.sample_rate)
+        check_value("sample_rate", self.sample_rate)
+        tr = self.train
+        nc, nbod, nst = tr.num_coordinates, tr.num_bodies, params.num_stages
+        self.dtau_sample = tr.w_d / self.sample_rate
+        self.sub_steps = max(1, math.ceil(self.dtau_sample / params.max_step - 1e-9))
+
+        minv_bar = tr.m_eq1 / tr.mass
+        k_ref = params.k_sp[0]  # = m_eq1 w_d^2, the force scale (with b_c)
+        meshes = ~(tr.kind == SHAFT)
+        self._num_meshes = nm = int(meshes.sum())
+        # the kernel relies on the layout build_train produces; check it rather than assume it
+        sizes = np.asarray(params.planets)
+        self._body_offset = np.concatenate([[0], np.cumsum(sizes + 2)[:-1]]).astype(np.int64)
+        self._mesh_offset = np.concatenate([[0], np.cumsum(2 * sizes)[:-1]]).astype(np.int64)
+        self._planets = sizes.astype(np.int64)
+        if not np.all(meshes[:nm]) or nm != 2 * sizes.sum():
+            raise AssertionError("mesh coordinates must precede shafts")
+        self._minv = minv_bar
+        self._mesh_stage = tr.stage[:nm].astype(np.int64)
+        self._mesh = np.zeros((nm, 6))
+        self._mesh[:, kernel.KM] = tr.mean_stiffness[:nm] / k_ref
+        amp = tr.stiffness_amplitude[:nm] / k_ref
+        self._mesh[:, kernel.KRE] = amp * np.cos(tr.stiffness_phase[:nm])
+        self._mesh[:, kernel.KIM] = amp * np.sin(tr.stiffness_phase[:nm])
+        self._mesh[:, kernel.PRE] = tr.error_amplitude[:nm] * np.cos(tr.error_phase[:nm])
+        self._mesh[:, kernel.PIM] = tr.error_amplitude[:nm] * np.sin(tr.error_phase[:nm])
+        self._method = {"plain": kernel.METHOD_PLAIN, "locate": kernel.METHOD_LOCATE}[
+            params.contact_method
+        ]
+        self._shaft = np.zeros((params.num_stages - 1, 2))
+        self._shaft[:, 0] = tr.mean_stiffness[nm:] / k_ref
+        # external force: rigid component removed M-orthogonally (MODEL.md section 2)
+        force_bar = tr.force / (k_ref * tr.nominal_clearance)
+        v, m_bar = tr.rigid_mode, tr.mass / tr.m_eq1
+        self._acc0 = minv_bar * force_bar - v * (v @ force_bar) / (v @ (m_bar * v))
+        self._is_shaft = tr.kind == SHAFT
+
+        self._work = kernel.empty_work(nbod, nc, nm, nst)
+        self._counters = np.zeros(4, dtype=np.int64)
+        self.stats = StepperStats()
+        self._xi = params.xi
+        self._omega_m = params.omega_m
+        self._backlash = params.backlash
+        self._omega = np.empty(nst)
+        self._apply_xi()
+        self._apply_omega()
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+
+    def reset(self) -> None:
+        """Return to the configured initial state at tau = 0 (phases 0)."""
+        tr, p = self.train, self.params
+        nst = p.num_stages
+        self.phase = np.zeros(nst)
+        self._c = np.ones(nst)
+        self._s = np.zeros(nst)
+        self.tau = np.zeros(1)
+        self.sample_index = np.zeros(1, dtype=np.int64)
+        u0, v0 = tr.consistent_initial_state(np.asarray(p.initial_x), np.asarray(p.initial_xdot), self.phase, self._omega_m)
+        self.u, self.v = u0, v0
+        self.mode = np.zeros(self._num_meshes, dtype=np.int64)
+        self._act = np.zeros(self._num_meshes)
+        self._off = np.zeros(self._num_meshes)
+        self._set_modes_from_state()
+        self.initial_x, self.initial_xdot = self.mesh_state()
+
+    def _set_modes_from_state(self) -> None:
+        x, _ = self.mesh_state()
+        b = self._backlash
+        x = x[: self._num_meshes]
+        self.mode[:] = np.where(x > b, 1, np.where(x < -b, -1, 0))
+        self._act[:] = self.mode != 0
+        self._off[:] = self.mode * b
+
+    def mesh_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current xbar and dxbar/dtau."""
+        nc = self.train.num_coordinates
+        x, xd = np.empty(nc), np.empty(nc)
+        ex = self._work["ex"]
+        kernel.excitation(self._c, self._s, self._omega, self._mesh_stage, self._mesh, ex, kernel.START)
+        kernel.mesh_state(self.u, self.v, ex, kernel.START, self._body_offset, self._planets, self._mesh_offset, x, xd)
+        return x, xd
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """A copy of the full state (for continuation and restarts)."""
+        return {
+            "u": self.u.copy(), "v": self.v.copy(), "phase": self.phase.copy(), "tau": self.tau.copy(),
+            "sample_index": self.sample_index.copy(), "mode": self.mode.copy(),
+        }
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        self.u, self.v = state["u"].copy(), state["v"].copy()
+        self.phase = state["phase"].copy()
+        self._c, self._s = np.cos(self.phase), np.sin(self.phase)
+        self.tau, self.sample_index = state["tau"].copy(), state["sample_index"].copy()
+        self._set_modes_from_state()
+
+    # ------------------------------------------------------------------ operating point
+
+    @property
+    def xi(self) -> float:
+        return self._xi
+
+    @xi.setter
+    def xi(self, value: float) -> None:
+        self._xi = check_value("xi", value)
+        self._apply_xi()
+
+    @property
+    def omega_m(self) -> float:
+        return self._omega_m
+
+    @omega_m.setter
+    def omega_m(self, value: float) -> None:
+        self._omega_m = check_value("omega_m", value)
+        self._apply_omega()
+
+    @property
+    def backlash(self) -> float:
+        return self._backlash
+
+    @backlash.setter
+    def backlash(self, value: float) -> None:
+        self._backlash = check_value("backlash", value)
+        self._set_modes_from_state()
+
+    @property
+    def input_speed(self) -> float:
+        """Sun-1 speed, rad/s."""
+        return self.train.input_speed(self._omega_m)
+
+    @input_speed.setter
+    def input_speed(self, value: float) -> None:
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ParameterError(f"input_speed = {value!r}: allowed: a finite speed > 0 rad/s")
+        self.omega_m = self.train.omega_from_input_speed(float(value))
+
+    def _apply_xi(self) -> None:
+        tr = self.train
+        zeta = tr.damping(self._xi) / (tr.m_eq1 * tr.w_d)
+        self._mesh[:, kernel.ZETA] = zeta[: self._num_meshes]
+        self._shaft[:, 1] = zeta[self._num_meshes :]
+
+    def _apply_omega(self) -> None:
+        self._omega[:] = self.train.mesh_frequencies(self._omega_m)
+
+    @property
+    def step(self) -> float:
+        """Nominal integrator step, dimensionless tau."""
+        return self.dtau_sample / self.sub_steps
+
+    @property
+    def mesh_period(self) -> float:
+        """Stage-1 mesh period T = 2 pi / Omega_1, dimensionless tau."""
+        return 2.0 * math.pi / self._omega_m
+
+    # ------------------------------------------------------------------ stepping
+
+    def advance(self, n_samples: int) -> SampleBlock:
+        """Advance by n_samples output samples (may be 0)."""
+        n_samples = int(n_samples)
+        if n_samples < 0:
+            raise ValueError(f"n_samples = {n_samples}: allowed: >= 0")
+        nc = self.train.num_coordinates
+        out_tau = np.empty(n_samples)
+        out_x = np.empty((n_samples, nc))
+        out_xd = np.empty((n_samples, nc))
+        max_ev = int(n_samples * self.dtau_sample / self.mesh_period) + 2
+        ev_tau = np.empty(max_ev)
+        ev_x = np.empty((max_ev, nc))
+        ev_xd = np.empty((max_ev, nc))
+        w = self._work
+        done, n_ev, status = kernel.advance(
+            n_samples, self.sub_steps, self.dtau_sample, self.sample_index, self.tau, self.u, self.v,
+            self.phase, self._c, self._s, self.mode, self._act, self._off, self._method,
+            self._backlash, self._mesh, self._mesh_stage, self._omega, self._minv, self._acc0,
+            self._body_offset, self._planets, self._mesh_offset, self._shaft,
+            w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], self._counters, MAX_SPLITS_PER_STEP,
+            out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
+        )
+        self._sync_stats()
+        # round-off lets a rigid velocity creep in; remove it (it never affects x)
+        self.v = self.train.remove_rigid(self.v)
+        block = SampleBlock(out_tau[:done], out_x[:done], out_xd[:done], ev_tau[:n_ev], ev_x[:n_ev], ev_xd[:n_ev])
+        block.diverged = status == kernel.STATUS_DIVERGED
+        if status == kernel.STATUS_EVENT_OVERFLOW:  # cannot happen with max_ev above; fail loudly if it does
+            raise RuntimeError("Poincare event buffer overflow")
+        return block
+
+    def advance_periods(self, periods: float) -> SampleBlock:
+        """Advance by (at least) a number of stage-1 mesh periods, in whole samples."""
+        return self.advance(math.ceil(periods * self.mesh_period / self.dtau_sample - 1e-9))
+
+    def _sync_stats(self) -> None:
+        c = self._counters
+        self.stats.steps, self.stats.trials = int(c[kernel.C_STEPS]), int(c[kernel.C_TRIALS])
+        self.stats.crossings, self.stats.grazes = int(c[kernel.C_CROSSINGS]), int(c[kernel.C_GRAZES])
+
+    def restart(self) -> None:
+        """Divergence recovery: back to the initial state, time kept running."""
+        sample_index = self.sample_index.copy()
+        self.reset()
+        self.sample_index = sample_index
+        self.tau[0] = sample_index[0] * self.dtau_sample
+        self.stats.restarts += 1
+
+    # ------------------------------------------------------------------ conversions
+
+    def seconds(self, tau: np.ndarray | float) -> np.ndarray | float:
+        """Simulated time in s for dimensionless tau."""
+        return tau / self.train.w_d
