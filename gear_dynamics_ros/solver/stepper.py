@@ -239,8 +239,9 @@ class MeshStepper:
             out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
         )
         self._sync_stats()
-        # round-off lets a rigid velocity creep in; remove it (it never affects x)
-        self.v = self.train.remove_rigid(self.v)
+        # No per-call clean-up of the rigid velocity: A^T f has no rigid component, so
+        # only round-off can put one there, and touching the state here would make
+        # the result depend on how a run is split into calls.
         block = SampleBlock(out_tau[:done], out_x[:done], out_xd[:done], ev_tau[:n_ev], ev_x[:n_ev], ev_xd[:n_ev])
         block.diverged = status == kernel.STATUS_DIVERGED
         if status == kernel.STATUS_EVENT_OVERFLOW:  # cannot happen with max_ev above; fail loudly if it does

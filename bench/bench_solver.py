@@ -1,0 +1,103 @@
+"""Solver benchmark: steps/s, real-time factor at 51.2 kHz, and the ratio against scipy.
+
+Run: .venv/bin/python bench/bench_solver.py [--seconds 1.0] [--scipy-periods 200]
+All figures come from one run on one thread; the machine is shared, so the
+ratios (not the absolute times) are what to compare between machines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+import reference_model  # noqa: E402  (plain numpy right-hand side, independent of the package)
+
+from gear_dynamics_ros.model.parameters import load_parameters  # noqa: E402
+from gear_dynamics_ros.solver.stepper import MeshStepper  # noqa: E402
+
+PAPER = ROOT / "config" / "paper.yaml"
+
+
+def best_of(fn, repeats: int) -> float:
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def run_stepper(assignments: list[str], n_samples: int) -> tuple[float, MeshStepper]:
+    st = MeshStepper(load_parameters([PAPER], assignments))
+    st.advance(2)  # compile or load the cached kernel
+
+    def go():
+        st.reset()
+        st._counters[:] = 0
+        st.advance(n_samples)
+
+    return best_of(go, 3), st
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seconds", type=float, default=1.0, help="simulated span for the real-time factor, s")
+    parser.add_argument("--scipy-periods", type=float, default=200, help="span of the scipy comparison, mesh periods")
+    args = parser.parse_args()
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+    print(f"# solver benchmark, paper preset (xi 0.1, omega_m 1.06), {os.cpu_count()} cores, one thread")
+    rows = []
+    for label, sets in (
+        ("default (locate, h=0.22)", []),
+        ("locate, h=0.33", ["max_step=0.34"]),
+        ("plain RK4, h=0.22", ["contact_method=plain"]),
+        ("plain RK4, h=0.033", ["contact_method=plain", "max_step=0.034"]),
+    ):
+        probe = MeshStepper(load_parameters([PAPER], sets))
+        n = int(round(args.seconds * probe.sample_rate))
+        wall, st = run_stepper(sets, n)
+        rtf = args.seconds / wall
+        rows.append((label, st.step, st.stats.trials / wall, st.stats.trials / st.stats.steps, rtf))
+    print("\n| configuration | step (tau) | RK4 steps/s | steps per nominal step | real-time factor at 51.2 kHz |")
+    print("|---|---|---|---|---|")
+    for label, h, sps, ratio, rtf in rows:
+        print(f"| {label} | {h:.4f} | {sps / 1e6:.2f} M | {ratio:.2f} | {rtf:.2f} |")
+
+    # the same span with scipy's RK45 (rtol 1e-6) on the independent numpy right-hand side
+    ref = reference_model.build(reference_model.load_params(PAPER))
+    probe = MeshStepper(load_parameters([PAPER]))
+    n = math.ceil(args.scipy_periods * probe.mesh_period / probe.dtau_sample)
+    tau = probe.dtau_sample * np.arange(1, n + 1)
+    wall_ours, st = run_stepper([], n)
+    ours = st
+    ours.reset()
+    block = ours.advance(n)
+    rhs = ref._make_rhs(ref.xi, ref.omega_m, ref.backlash)
+    y0 = np.concatenate(ref.initial_state()[:2])
+    start = time.perf_counter()
+    sol = solve_ivp(rhs, (0.0, tau[-1]), y0, method="RK45", rtol=1e-6, atol=1e-9, t_eval=tau)
+    wall_scipy = time.perf_counter() - start
+    nb_ = len(ref.body_names)
+    u, v = sol.y[:nb_].T, sol.y[nb_:].T
+    e = np.array([ref.excitation(t)[0] for t in tau])
+    x_scipy = u @ ref.A.T - e
+    diff = np.abs(x_scipy - block.x).max()
+    print(f"\nscipy solve_ivp RK45 (rtol 1e-6, atol 1e-9), {args.scipy_periods:g} periods = {tau[-1]:.1f} tau: "
+          f"{wall_scipy:.2f} s, {sol.nfev} right-hand-side calls")
+    print(f"gear_dynamics_ros default on the same span: {wall_ours * 1e3:.2f} ms")
+    print(f"speed ratio (scipy RK45 / this project): {wall_scipy / wall_ours:.0f}x; max |x_RK45 - x_ours| = {diff:.1e}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,177 @@
+"""The stepper against the independent scipy DOP853 reference (tests/reference_model.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import reference_model
+from gear_dynamics_ros.model.parameters import load_parameters
+from gear_dynamics_ros.solver.stepper import MeshStepper
+
+from ..conftest import PAPER
+
+W_D = 33848.918  # rad/s, MODEL.md section 5 (checked in tests/model)
+
+
+def stepper(*assignments: str) -> MeshStepper:
+    return MeshStepper(load_parameters([PAPER], list(assignments)))
+
+
+@pytest.fixture(scope="module")
+def reference_50():
+    """DOP853, rtol 1e-10, 50 mesh periods at the sample instants of 51.2 kHz."""
+    ref = reference_model.build(reference_model.load_params(PAPER))
+    dtau = ref.w_d / 51200.0
+    n = math.ceil(50 * 2 * math.pi / 1.06 / dtau)
+    tau = dtau * np.arange(1, n + 1)
+    x, xd = ref.solve(tau)
+    return tau, x, xd
+
+
+def max_error(st: MeshStepper, ref) -> float:
+    tau, x, _ = ref
+    block = st.advance(len(tau))
+    assert np.allclose(block.tau, tau, rtol=1e-14, atol=0)
+    return float(np.abs(block.x - x).max())
+
+
+@pytest.mark.slow
+def test_default_step_meets_1e4_over_200_periods():
+    """The issue's accuracy bound: max |x - x_ref| <= 1e-4 over 200 periods at xi 0.1, omega_m 1.06."""
+    ref = reference_model.build(reference_model.load_params(PAPER))
+    st = stepper()
+    n = math.ceil(200 * st.mesh_period / st.dtau_sample)
+    block = st.advance(n)
+    x_ref, xd_ref = ref.solve(block.tau)
+    err_x = np.abs(block.x - x_ref).max()
+    err_v = np.abs(block.xdot - xd_ref).max()
+    print(f"default step h = {st.step:.4f}: max |x - x_ref| = {err_x:.2e}, max |x' - x'_ref| = {err_v:.2e}")
+    assert err_x <= 1e-4
+    assert err_v <= 1e-4
+
+
+@pytest.mark.slow
+def test_located_contacts_converge_at_fourth_order(reference_50):
+    errors = {h: max_error(stepper(f"max_step={h}"), reference_50) for h in (0.34, 0.17)}
+    order = math.log(errors[0.34] / errors[0.17]) / math.log(2.0)
+    print(f"locate: errors {errors}, observed order {order:.2f}")
+    assert order > 3.4, errors
+
+
+@pytest.mark.slow
+def test_plain_rk4_loses_order_at_the_backlash_kinks(reference_50):
+    """Fixed-step RK4 on g(x) converges at about second order (MODEL.md section 7)."""
+    errors = {h: max_error(stepper(f"max_step={h}", "contact_method=plain"), reference_50) for h in (0.17, 0.085)}
+    order = math.log(errors[0.17] / errors[0.085]) / math.log(2.0)
+    print(f"plain: errors {errors}, observed order {order:.2f}")
+    assert order < 2.8, errors
+    located = max_error(stepper("max_step=0.17"), reference_50)
+    assert located < errors[0.17] / 10
+
+
+@pytest.mark.slow
+def test_poincare_events_match_reference_at_the_section(reference_50):
+    st = stepper()
+    block = st.advance_periods(50)
+    k = np.arange(1, len(block.poincare_tau) + 1)
+    # the section is stage-1 phase 2 pi k: tau_k = 2 pi k / Omega_1 at constant speed
+    assert np.allclose(block.poincare_tau, 2 * math.pi * k / 1.06, rtol=1e-12)
+    ref = reference_model.build(reference_model.load_params(PAPER))
+    x_ref, xd_ref = ref.solve(block.poincare_tau)
+    assert np.abs(block.poincare_x - x_ref).max() <= 1e-4
+    assert np.abs(block.poincare_xdot - xd_ref).max() <= 1e-4
+
+
+def test_chunked_advance_equals_one_call():
+    one = stepper().advance(3000)
+    st = stepper()
+    parts = [st.advance(n) for n in (1, 7, 500, 0, 1492, 1000)]
+    assert sum(len(p) for p in parts) == 3000
+    x = np.concatenate([p.x for p in parts])
+    assert np.array_equal(x, one.x)
+    assert np.array_equal(np.concatenate([p.poincare_tau for p in parts]), one.poincare_tau)
+
+
+def test_samples_are_uniform_and_continue_across_calls():
+    st = stepper()
+    a, b = st.advance(100), st.advance(100)
+    tau = np.concatenate([a.tau, b.tau])
+    assert np.array_equal(tau, st.dtau_sample * np.arange(1, 201))
+    assert st.dtau_sample == pytest.approx(W_D / 51200.0, rel=1e-6)
+
+
+def test_speed_change_keeps_the_phase_continuous():
+    st = stepper()
+    st.advance(1001)
+    phase_before = st.phase.copy()
+    tau0 = float(st.tau[0])
+    x_before, _ = st.mesh_state()
+    st.omega_m = 0.8
+    x_after, _ = st.mesh_state()
+    assert np.array_equal(x_before, x_after)  # nothing jumps at the change
+    assert np.array_equal(st.phase, phase_before)
+    block = st.advance(2000)
+    # next sections at stage-1 phase 2 pi k, now advancing at 0.8 per unit tau
+    first = tau0 + (2 * math.pi - phase_before[0]) / 0.8
+    expected = first + 2 * math.pi / 0.8 * np.arange(len(block.poincare_tau))
+    assert np.allclose(block.poincare_tau, expected, rtol=1e-12)
+
+
+def test_stage_two_phase_follows_the_frequency_ratio():
+    st = stepper()
+    st.advance(5000)
+    tau = float(st.tau[0])
+    assert math.isclose(st.phase[1], (1.06 / 5.571 * tau) % (2 * math.pi), rel_tol=0, abs_tol=1e-8)
+
+
+def test_rigid_mode_stays_out_with_unbalanced_load():
+    st = stepper("torque_in=5.0", "balance_load=false", "torque_out=0.0")
+    block = st.advance_periods(100)
+    tr = st.train
+    momentum = tr.rigid_mode @ (tr.mass * st.v)
+    assert abs(momentum) < 1e-9 * np.abs(tr.mass * st.v).sum() + 1e-12
+    assert np.isfinite(block.x).all() and np.abs(st.u).max() < 1e4
+
+
+def test_divergence_is_reported_and_restart_recovers():
+    st = stepper()
+    st.advance(10)
+    state = st.get_state()
+    state["u"] = state["u"] * 1e9
+    st.set_state(state)
+    block = st.advance(10)
+    assert block.diverged
+    st.restart()
+    assert st.stats.restarts == 1
+    again = st.advance(10)
+    assert not again.diverged and np.isfinite(again.x).all()
+    assert again.tau[0] > block.tau[-1]  # time keeps running after a restart
+
+
+def test_initial_state_is_the_least_squares_projection():
+    """MODEL.md section 6: x(0) = A pinv(A) (x0 + e(0)) - e(0), the closest consistent state."""
+    st = stepper()
+    tr = st.train
+    x0 = np.array(st.params.initial_x)
+    e0 = tr.error_amplitude * np.sin(tr.error_phase)
+    a = tr.connectivity
+    expected = a @ np.linalg.pinv(a) @ (x0 + e0) - e0
+    assert np.allclose(st.initial_x, expected, atol=1e-12)
+    # in-phase planets make the requested state consistent, so it is reproduced exactly
+    st2 = stepper("planet_phasing=in_phase")
+    assert np.allclose(st2.initial_x, x0, atol=1e-12)
+
+
+def test_xi_and_backlash_change_between_calls():
+    st = stepper()
+    st.advance(100)
+    st.xi = 0.05
+    st.backlash = 0.5
+    block = st.advance(100)
+    assert np.isfinite(block.x).all()
+    with pytest.raises(ValueError, match="xi"):
+        st.xi = float("nan")
+    assert st.xi == 0.05
