@@ -20,10 +20,10 @@ from scipy.integrate import solve_ivp
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-import reference_model  # noqa: E402  (plain numpy right-hand side, independent of the package)
+import reference_model
 
-from gear_dynamics_ros.model.parameters import load_parameters  # noqa: E402
-from gear_dynamics_ros.solver.stepper import MeshStepper  # noqa: E402
+from gear_dynamics_ros.model.parameters import load_parameters
+from gear_dynamics_ros.solver.stepper import MeshStepper
 
 PAPER = ROOT / "config" / "paper.yaml"
 
@@ -65,7 +65,7 @@ def main() -> None:
         ("plain RK4, h=0.033", ["contact_method=plain", "max_step=0.034"]),
     ):
         probe = MeshStepper(load_parameters([PAPER], sets))
-        n = int(round(args.seconds * probe.sample_rate))
+        n = round(args.seconds * probe.sample_rate)
         wall, st = run_stepper(sets, n)
         rtf = args.seconds / wall
         rows.append((label, st.step, st.stats.trials / wall, st.stats.trials / st.stats.steps, rtf))
@@ -89,7 +89,7 @@ def main() -> None:
     sol = solve_ivp(rhs, (0.0, tau[-1]), y0, method="RK45", rtol=1e-6, atol=1e-9, t_eval=tau)
     wall_scipy = time.perf_counter() - start
     nb_ = len(ref.body_names)
-    u, v = sol.y[:nb_].T, sol.y[nb_:].T
+    u = sol.y[:nb_].T
     e = np.array([ref.excitation(t)[0] for t in tau])
     x_scipy = u @ ref.A.T - e
     diff = np.abs(x_scipy - block.x).max()

@@ -92,7 +92,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.duration is not None:
         if not args.duration > 0:
             raise ParameterError(f"--duration = {args.duration!r}: allowed: > 0 seconds")
-        n_samples = int(round(args.duration * stepper.sample_rate))
+        n_samples = round(args.duration * stepper.sample_rate)
     else:
         if not args.periods > 0:
             raise ParameterError(f"--periods = {args.periods!r}: allowed: > 0")
@@ -127,7 +127,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "recorded_samples": len(block),
         "recorded_span_s": float(len(block) / stepper.sample_rate),
         "simulated_total_s": simulated,
-        "poincare_events": int(len(block.poincare_tau)),
+        "poincare_events": len(block.poincare_tau),
         "poincare_x_r1p1_spread": float(np.ptp(x_r1p1)) if len(x_r1p1) else None,
         "wall_s": wall,
         "real_time_factor": simulated / wall if wall > 0 else float("inf"),

@@ -8,12 +8,12 @@ or environment variables: only :func:`load_parameter_file` does, for the CLI.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 #: The block of a ROS 2 parameter file that holds the model.
 NODE_BLOCK = "sim_node"
@@ -172,7 +172,7 @@ class GearTrainParameters:
         """Plain values (lists for tuples), in schema order."""
         return {s.name: (list(v) if isinstance(v := getattr(self, s.name), tuple) else v) for s in PARAMETER_SPECS}
 
-    def replace(self, **changes: Any) -> "GearTrainParameters":
+    def replace(self, **changes: Any) -> GearTrainParameters:
         """A validated copy with some values changed (same rules as validate)."""
         merged = self.as_dict()
         merged.update(changes)
@@ -319,7 +319,7 @@ def _parse_yaml(text: str, origin: str) -> Any:
     import yaml
 
     try:
-        return yaml.load(text, Loader=_ros_yaml_loader())  # noqa: S506 - a SafeLoader subclass
+        return yaml.load(text, Loader=_ros_yaml_loader())
     except yaml.YAMLError as err:
         raise ParameterError(f"{origin}: not valid YAML: {err}") from None
 
@@ -385,7 +385,7 @@ def default_preset_path(name: str = "paper") -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         candidates.insert(0, Path(get_package_share_directory("gear_dynamics_ros")) / "config")
-    except Exception:  # noqa: BLE001 - no ament index: fall back to the install prefix and the source tree
+    except Exception:  # noqa: BLE001, S110 - no ament index: fall back to the install prefix and the source tree
         pass
     import sys
 

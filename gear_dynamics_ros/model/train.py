@@ -10,8 +10,9 @@ tau = w_d t, xbar = x / b_c, and forces are divided by k_m,sp1 b_c, so that
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

@@ -187,8 +187,7 @@ def _crossing(x0, d0, x1, d1, h, m_old, m_new, b, lo):
     hi = 1.0
     f_lo = a0 + lo * (a1 + lo * (a2 + lo * a3))
     f_hi = a0 + a1 + a2 + a3
-    if f_lo < 0.0:
-        f_lo = 0.0
+    f_lo = max(f_lo, 0.0)
     t = lo + (hi - lo) * f_lo / (f_lo - f_hi) if f_lo - f_hi > 0.0 else hi
     for _ in range(30):
         f = a0 + t * (a1 + t * (a2 + t * a3))

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 import reference_model
+
 from gear_dynamics_ros.model.parameters import load_parameters
 from gear_dynamics_ros.solver.stepper import MeshStepper
 

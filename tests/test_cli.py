@@ -1,0 +1,191 @@
+"""The ``gear-dynamics`` command line, run as a real subprocess.
+
+Expected values come from MODEL.md (section 5: w_d = 33 849 rad/s, Omega_1 = 1.06;
+section 7: one Poincare event per stage-1 mesh period T = 2 pi / Omega_1) and
+the paper preset's sample rate (51 200 Hz), by hand.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+CHANNELS = (
+    "x_s1p1 x_s1p2 x_s1p3 x_r1p1 x_r1p2 x_r1p3 x_s2p1 x_s2p2 x_s2p3 x_s2p4 x_r2p1 x_r2p2 x_r2p3 x_r2p4 x_c1s2".split()
+)
+
+# ---- MODEL.md sections 5-6, by hand ----------------------------------------
+_M_S1, _M_P1, _M_C1 = 6.355e-4 / 0.033**2, 0.005 / 0.058**2, 0.053 / 0.092**2
+M_EQ1 = 1.0 / (1.0 / _M_S1 + 1.0 / _M_P1 + 1.0 / _M_C1)
+W_D = math.sqrt(4.5e8 / M_EQ1)  # 33 849 rad/s
+OMEGA = 1.06
+SAMPLE_RATE = 51200.0
+DTAU = W_D / SAMPLE_RATE  # tau per output sample
+PERIOD = 2 * math.pi / OMEGA  # stage-1 mesh period in tau
+
+FAST = ["--transient-periods", "10"]
+
+
+def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "gear_dynamics_ros.cli", *args],
+        cwd=REPO,
+        env=dict(os.environ),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def ok(*args: str) -> subprocess.CompletedProcess:
+    proc = run_cli(*args)
+    assert proc.returncode == 0, f"exit {proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
+    return proc
+
+
+def summary(*args: str) -> dict:
+    return json.loads(ok("simulate", *args, "--json").stdout)
+
+
+def test_hand_scales():
+    assert W_D == pytest.approx(33849, abs=0.5)
+
+
+def test_text_summary_reports_real_time_factor_and_poincare_events():
+    proc = ok("simulate", "--periods", "20", *FAST)
+    out = proc.stdout
+    assert re.search(r"real-time factor\s+[0-9.]+(e[+-]?\d+)?", out), out
+    m = re.search(r"poincare\s+(\d+) events", out)
+    assert m, out
+    assert int(m.group(1)) == 20  # one per stage-1 mesh period
+    assert "Traceback" not in proc.stderr
+
+
+def test_json_summary():
+    s = summary("--periods", "20", *FAST)
+    assert s["recorded_samples"] == math.ceil(20 * PERIOD / DTAU)
+    assert s["recorded_samples"] == 180
+    assert s["poincare_events"] == 20
+    assert s["w_d_rad_s"] == pytest.approx(W_D, rel=1e-9)
+    assert s["omega_m"] == OMEGA and s["xi"] == 0.1 and s["backlash"] == 1.0
+    assert s["sample_rate_hz"] == SAMPLE_RATE
+    assert s["transient_periods"] == 10
+    assert s["recorded_span_s"] == pytest.approx(180 / SAMPLE_RATE, rel=1e-12)
+    assert s["input_speed_rad_s"] == pytest.approx(OMEGA * W_D * 78 / (14 * 64), rel=1e-9)
+    assert s["real_time_factor"] > 0
+    # transient (ceil(10 T / dtau) samples) plus the recorded ones
+    total = math.ceil(10 * PERIOD / DTAU) + 180
+    assert s["simulated_total_s"] == pytest.approx(total * DTAU / W_D, rel=1e-9)
+    assert len(s["initial_x"]) == 15
+
+
+def test_npz_output(tmp_path):
+    out = tmp_path / "run.npz"
+    s = summary("--periods", "20", *FAST, "--out", str(out))
+    assert out.is_file()
+    n = math.ceil(20 * PERIOD / DTAU)
+    with np.load(out) as data:
+        for key in ("t", "tau", "x", "xdot", "channels", "poincare_tau", "poincare_x", "poincare_xdot", "parameters"):
+            assert key in data.files, key
+        t, tau, x, xdot = data["t"], data["tau"], data["x"], data["xdot"]
+        assert x.shape == (n, 15) and xdot.shape == (n, 15)
+        assert tau.shape == (n,) and t.shape == (n,)
+        assert [str(c) for c in data["channels"]] == CHANNELS
+        np.testing.assert_allclose(t, tau / W_D, rtol=1e-12)
+        np.testing.assert_allclose(np.diff(tau), DTAU, rtol=1e-9)
+        assert np.all(np.isfinite(x)) and np.all(np.isfinite(xdot))
+        ptau = data["poincare_tau"]
+        assert ptau.shape == (20,) == (s["poincare_events"],)
+        assert data["poincare_x"].shape == (20, 15) and data["poincare_xdot"].shape == (20, 15)
+        np.testing.assert_allclose(np.diff(ptau), PERIOD, rtol=1e-9)
+        # at stage-1 mesh phase 2 pi k: tau a whole number of periods
+        k = ptau / PERIOD
+        np.testing.assert_allclose(k, np.round(k), atol=1e-6)
+        # inside the recorded span
+        assert ptau[0] >= tau[0] - DTAU and ptau[-1] <= tau[-1] + 1e-9
+        params = json.loads(str(data["parameters"]))
+        assert params["xi"] == 0.1 and params["planets"] == [3, 4] and params["transient_periods"] == 10
+
+
+def test_csv_output(tmp_path):
+    out = tmp_path / "run.csv"
+    ok("simulate", "--periods", "20", *FAST, "--out", str(out))
+    with out.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    assert ",".join(header).startswith("t,tau,x_s1p1")
+    assert header[: 2 + 15] == ["t", "tau"] + CHANNELS
+    assert len(header) == 2 + 2 * 15
+    assert len(body) == math.ceil(20 * PERIOD / DTAU)
+    values = np.array(body, dtype=float)
+    assert values.shape[1] == len(header)
+    np.testing.assert_allclose(values[:, 0], values[:, 1] / W_D, rtol=1e-8)
+    np.testing.assert_allclose(np.diff(values[:, 1]), DTAU, rtol=1e-6)
+
+
+def test_bad_set_exits_2_naming_the_key():
+    proc = run_cli("simulate", "--periods", "2", *FAST, "--set", "xi=-1")
+    assert proc.returncode == 2
+    assert "xi" in proc.stderr and "-1" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stdout == ""
+
+
+def test_unknown_output_extension_exits_2(tmp_path):
+    out = tmp_path / "run.txt"
+    proc = run_cli("simulate", "--periods", "2", *FAST, "--out", str(out))
+    assert proc.returncode == 2
+    assert ".txt" in proc.stderr and ".npz" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_missing_output_directory_exits_2(tmp_path):
+    out = tmp_path / "no_such_dir" / "run.npz"
+    proc = run_cli("simulate", "--periods", "2", *FAST, "--out", str(out))
+    assert proc.returncode == 2
+    assert "no_such_dir" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_duration_sets_sample_count():
+    s = summary("--duration", "0.001", *FAST)
+    assert s["recorded_samples"] == round(0.001 * SAMPLE_RATE) == 51
+    assert s["recorded_span_s"] == pytest.approx(51 / SAMPLE_RATE, rel=1e-12)
+
+
+def test_non_positive_duration_exits_2():
+    proc = run_cli("simulate", "--duration", "0", *FAST)
+    assert proc.returncode == 2 and "duration" in proc.stderr
+
+
+def test_input_speed_changes_omega_m():
+    s = summary("--periods", "2", *FAST, "--set", "input_speed=3000")
+    # MODEL.md sections 3 and 5: Omega_1 = w_s Z_s Z_r / (Z_s + Z_r) / w_d
+    assert s["omega_m"] == pytest.approx(3000 * 14 * 64 / 78 / W_D, rel=1e-9)
+    assert s["omega_m"] == pytest.approx(1.0181, abs=1e-4)
+    assert s["input_speed_rad_s"] == pytest.approx(3000.0, rel=1e-9)
+    assert s["recorded_samples"] == math.ceil(2 * 2 * math.pi / s["omega_m"] / DTAU)
+
+
+def test_sample_rate_option():
+    s = summary("--periods", "2", *FAST, "--sample-rate", "25600")
+    assert s["sample_rate_hz"] == 25600.0
+    assert s["recorded_samples"] == math.ceil(2 * PERIOD / (W_D / 25600.0))
+
+
+def test_layered_config_file(tmp_path):
+    layer = tmp_path / "xi.yaml"
+    layer.write_text("sim_node: {ros__parameters: {xi: 0.05}}\n")
+    s = summary("--config", str(REPO / "config" / "paper.yaml"), "--config", str(layer), "--periods", "2", *FAST)
+    assert s["xi"] == 0.05 and s["omega_m"] == OMEGA
