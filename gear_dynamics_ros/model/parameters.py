@@ -195,10 +195,8 @@ def _check_scalar(spec: ParameterSpec, value: Any) -> Any:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"{seen}: wrong type {type(value).__name__}; allowed: {spec.allowed()}")
     if base == "int":
-        if isinstance(value, float):
-            if not value.is_integer():
-                raise ParameterError(f"{seen}: not an integer; allowed: {spec.allowed()}")
-            value = int(value)
+        if isinstance(value, float):  # ROS 2 would type 4.0 as a double, so refuse it here too
+            raise ParameterError(f"{seen}: not an integer; allowed: {spec.allowed()}")
     else:
         value = float(value)
         if not math.isfinite(value):
@@ -262,6 +260,8 @@ def validate(values: Mapping[str, Any]) -> GearTrainParameters:
             "e.g. --config config/paper.yaml --config yours.yaml"
         )
     checked = {name: check_value(name, values[name]) for name in values}
+    if len(checked["planets"]) < 1:
+        raise ParameterError(f"planets = {list(checked['planets'])!r}: allowed: at least one stage")
 
     stages = len(checked["planets"])
     expected = {"stages": stages, "joints": stages - 1, "coordinates": 2 * sum(checked["planets"]) + stages - 1}
@@ -272,8 +272,6 @@ def validate(values: Mapping[str, Any]) -> GearTrainParameters:
                 f"allowed: exactly {expected[spec.length]} (one per {spec.length[:-1]}; "
                 f"{stages} stage(s) with planets {list(checked['planets'])})"
             )
-    if stages < 1:
-        raise ParameterError("planets = []: allowed: at least one stage")
 
     if input_speed is not None:
         speed = _check_scalar(ParameterSpec("input_speed", "float", "rad/s", "", positive=True, high=1e5), input_speed)
@@ -365,7 +363,12 @@ def load_parameters(
     """Layer parameter files (later wins), then ``key=value`` assignments, then validate."""
     merged: dict[str, Any] = {}
     for f in files:
-        merged.update(read_parameter_file(f))
+        block = read_parameter_file(f)
+        # omega_m and input_speed are two views of one value: the later one wins
+        for key, other in (("input_speed", "omega_m"), ("omega_m", "input_speed")):
+            if key in block and other not in block:
+                merged.pop(other, None)
+        merged.update(block)
     for text in assignments or []:
         key, value = parse_assignment(text)
         if key == "input_speed":
