@@ -45,10 +45,12 @@ STATUS_OK, STATUS_DIVERGED, STATUS_EVENT_OVERFLOW = 0, 1, 2
 # contact handling: plain RK4 on g(x); frozen modes with steps cut at located crossings
 METHOD_PLAIN, METHOD_LOCATE = 0, 1
 
-_jit = nb.njit(cache=True, nogil=True)
+# fused multiply-add and reciprocal flags only: they keep NaN and inf semantics,
+# which the divergence guard relies on
+_jit = nb.njit(cache=True, nogil=True, fastmath={"contract", "arcp"})
 # inner functions are inlined at the numba IR level: calls with many array
 # arguments otherwise cost reference counting on every evaluation
-_inline = nb.njit(cache=True, nogil=True, inline="always")
+_inline = nb.njit(cache=True, nogil=True, inline="always", fastmath={"contract", "arcp"})
 
 
 @_inline
