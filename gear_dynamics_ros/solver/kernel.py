@@ -203,10 +203,8 @@ def _crossing(x0, d0, x1, d1, h, m_old, m_new, b, lo):
         t_new = t - f / df if df != 0.0 else 0.5 * (lo + hi)
         if not (lo < t_new < hi):
             t_new = 0.5 * (lo + hi)
-        if abs(t_new - t) <= 1e-13:
-            if f < 0.0:
-                hi = t
-            break
+        if abs(t_new - t) <= 1e-13:  # converged: the root itself, not the bracket's end
+            return min(max(t_new, lo), hi), nxt
         t = t_new
     return hi, nxt
 

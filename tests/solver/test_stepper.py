@@ -175,3 +175,21 @@ def test_xi_and_backlash_change_between_calls():
     with pytest.raises(ValueError, match="xi"):
         st.xi = float("nan")
     assert st.xi == 0.05
+
+
+def test_numerical_map_is_smooth_in_the_initial_state():
+    """A perturbation of 1e-9 and one of 1e-6 grow alike: no jumps from contact location."""
+    from gear_dynamics_ros.analysis.sections import StepperMap
+
+    growth = []
+    for d in (1e-6, 1e-9):
+        st = stepper()
+        st.advance_periods(200)
+        twin = MeshStepper(st.params)
+        twin.set_state(st.get_state())
+        a, b = StepperMap(st), StepperMap(twin)
+        s = b.get_state()
+        s[3] += d
+        b.set_state(s)
+        growth.append([np.abs(a.next_section() - b.next_section()).max() / d for _ in range(6)])
+    assert np.allclose(growth[0], growth[1], rtol=0.05), growth

@@ -1,0 +1,173 @@
+"""Poincare sections of the gear model and of reference systems with known answers.
+
+The gear section is the stage-1 mesh phase 2 pi k (MODEL.md section 7): the
+stepper steps to it exactly. For Lyapunov exponents the model is wrapped as a
+:class:`~gear_dynamics_ros.analysis.motion.PoincareMap` whose state is the body
+state (u, u') and whose observation is the mesh state (x, x'), so the rigid
+rotation of the train (neutral, and invisible in x) does not enter.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ..solver.stepper import MeshStepper
+
+
+@dataclass
+class Section:
+    """Poincare points of one run (dimensionless)."""
+
+    tau: np.ndarray  # (n,)
+    x: np.ndarray  # (n, coordinates)
+    xdot: np.ndarray  # (n, coordinates)
+    span: np.ndarray  # (coordinates,) range of each x over the sampled trajectory of the same stretch
+
+
+def run_transient(stepper: MeshStepper, periods: float) -> None:
+    """Integrate and discard ``periods`` stage-1 mesh periods."""
+    if periods > 0:
+        stepper.advance_periods(periods)
+
+
+def collect_section(stepper: MeshStepper, points: int) -> Section:
+    """The next ``points`` Poincare events (a few samples past the last one)."""
+    taus, xs, xds = [], [], []
+    count = 0
+    lo = np.full(stepper.train.num_coordinates, np.inf)
+    hi = -lo
+    while count < points:
+        block = stepper.advance_periods(max(1.0, points - count) + 0.5)
+        if block.diverged:
+            raise RuntimeError(f"the state diverged at tau = {block.tau[-1]:.6g}")
+        taus.append(block.poincare_tau)
+        xs.append(block.poincare_x)
+        xds.append(block.poincare_xdot)
+        lo, hi = np.minimum(lo, block.x.min(axis=0)), np.maximum(hi, block.x.max(axis=0))
+        count += len(block.poincare_tau)
+    tau, x, xd = np.concatenate(taus), np.concatenate(xs), np.concatenate(xds)
+    return Section(tau[:points], x[:points], xd[:points], hi - lo)
+
+
+class StepperMap:
+    """A MeshStepper seen as a Poincare map (one stage-1 mesh period per section)."""
+
+    def __init__(self, stepper: MeshStepper, keep_sections: bool = False):
+        self.stepper = stepper
+        self._n = max(1, round(stepper.mesh_period / stepper.dtau_sample))
+        self.sections: list[np.ndarray] = [] if keep_sections else None  # Poincare x met on the way
+
+    def get_state(self) -> np.ndarray:
+        return np.concatenate([self.stepper.u, self.stepper.v])
+
+    def set_state(self, state: np.ndarray) -> None:
+        nb_ = self.stepper.train.num_bodies
+        full = self.stepper.get_state()
+        full["u"], full["v"] = state[:nb_].copy(), state[nb_:].copy()
+        self.stepper.set_state(full)
+
+    def next_section(self) -> np.ndarray:
+        block = self.stepper.advance(self._n)
+        if self.sections is not None and len(block.poincare_x):
+            self.sections.append(block.poincare_x)
+        return np.concatenate([block.x[-1], block.xdot[-1]])
+
+
+def gear_lyapunov(stepper: MeshStepper, periods: int, d0: float = 1e-7) -> tuple[float, np.ndarray]:
+    """Largest Lyapunov exponent per stage-1 mesh period, from the stepper's current state.
+
+    The stepper itself is advanced by ``periods`` (its Poincare points on the way
+    are returned too); a twin built from the same parameters carries the
+    perturbed trajectory.
+    """
+    from .motion import lyapunov_two_trajectories
+
+    twin = MeshStepper(stepper.params, stepper.sample_rate)
+    twin.xi, twin.omega_m, twin.backlash = stepper.xi, stepper.omega_m, stepper.backlash
+    twin.set_state(stepper.get_state())
+    ref = StepperMap(stepper, keep_sections=True)
+    lam_per_section = lyapunov_two_trajectories(ref, StepperMap(twin), periods, d0)
+    sections = np.concatenate(ref.sections) if ref.sections else np.empty((0, stepper.train.num_coordinates))
+    # a section of StepperMap is a whole number of samples, close to one mesh period
+    return lam_per_section * stepper.mesh_period / (ref._n * stepper.dtau_sample), sections
+
+
+# ----------------------------------------------------------------------------- reference systems
+
+
+@nb.njit(cache=True)
+def _duffing_period(state, delta, alpha, beta, gamma, omega, steps):
+    """RK4 over one forcing period of x'' + delta x' + alpha x + beta x^3 = gamma cos(omega t)."""
+    x, v, t = state[0], state[1], state[2]
+    h = 2.0 * math.pi / omega / steps
+    for _ in range(steps):
+        k1x = v
+        k1v = gamma * math.cos(omega * t) - delta * v - alpha * x - beta * x ** 3
+        x2, v2 = x + 0.5 * h * k1x, v + 0.5 * h * k1v
+        k2x = v2
+        k2v = gamma * math.cos(omega * (t + 0.5 * h)) - delta * v2 - alpha * x2 - beta * x2 ** 3
+        x3, v3 = x + 0.5 * h * k2x, v + 0.5 * h * k2v
+        k3x = v3
+        k3v = gamma * math.cos(omega * (t + 0.5 * h)) - delta * v3 - alpha * x3 - beta * x3 ** 3
+        x4, v4 = x + h * k3x, v + h * k3v
+        k4x = v4
+        k4v = gamma * math.cos(omega * (t + h)) - delta * v4 - alpha * x4 - beta * x4 ** 3
+        x += h / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        v += h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        t += h
+    state[0], state[1], state[2] = x, v, t
+
+
+class DuffingMap:
+    """Stroboscopic map of the forced Duffing oscillator (a system with known answers).
+
+    Defaults are the double-well case x'' + 0.3 x' - x + x^3 = gamma cos(1.2 t):
+    gamma = 0.20 period-1, 0.28 period-2, 0.29 period-4, 0.37 period-5, 0.50 chaotic.
+    """
+
+    def __init__(self, gamma: float, delta: float = 0.3, alpha: float = -1.0, beta: float = 1.0,
+                 omega: float = 1.2, steps_per_period: int = 200, x0: float = 1.0, v0: float = 0.0):
+        self.params = (delta, alpha, beta, gamma, omega, steps_per_period)
+        self.state = np.array([x0, v0, 0.0])
+
+    def get_state(self) -> np.ndarray:
+        return self.state[:2].copy()
+
+    def set_state(self, state: np.ndarray) -> None:
+        self.state[:2] = state
+
+    def next_section(self) -> np.ndarray:
+        _duffing_period(self.state, *self.params)
+        return self.state[:2].copy()
+
+    def points(self, transient: int, n: int) -> np.ndarray:
+        for _ in range(transient):
+            self.next_section()
+        return np.array([self.next_section() for _ in range(n)])
+
+
+class LogisticMap:
+    """x -> r x (1 - x): r = 3.2 period-2, 3.5 period-4, 3.83 period-3, 4 chaotic with lambda = ln 2."""
+
+    def __init__(self, r: float, x0: float = 0.3):
+        self.r = r
+        self.x = np.array([x0])
+
+    def get_state(self) -> np.ndarray:
+        return self.x.copy()
+
+    def set_state(self, state: np.ndarray) -> None:
+        self.x = np.asarray(state, dtype=float).copy()
+
+    def next_section(self) -> np.ndarray:
+        self.x = self.r * self.x * (1.0 - self.x)
+        return self.x.copy()
+
+    def points(self, transient: int, n: int) -> np.ndarray:
+        for _ in range(transient):
+            self.next_section()
+        return np.array([self.next_section() for _ in range(n)])
