@@ -154,6 +154,183 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+class Progress:
+    """A progress bar on stderr (a line per 10 % when stderr is not a terminal)."""
+
+    def __init__(self, total: int, label: str):
+        self.total, self.done, self.label = max(total, 1), 0, label
+        self.start = time.perf_counter()
+        self._last_decile = -1
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, n: int = 1) -> None:
+        self.done += n
+        frac = self.done / self.total
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / frac * (1 - frac) if frac > 0 else 0.0
+        if self.tty:
+            bar = "#" * int(30 * frac)
+            sys.stderr.write(f"\r{self.label} [{bar:<30}] {self.done}/{self.total}  {elapsed:.0f} s, eta {eta:.0f} s")
+            if self.done >= self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        elif int(frac * 10) != self._last_decile:
+            self._last_decile = int(frac * 10)
+            print(f"{self.label}: {self.done}/{self.total} ({elapsed:.1f} s)", file=sys.stderr, flush=True)
+
+
+def _settings(args: argparse.Namespace, name: str, params):
+    from .analysis.bifurcation import SweepSettings
+
+    channels = list(MeshStepper(params).train.channels)
+    if args.channel not in channels:
+        raise ParameterError(f"--channel {args.channel!r}: unknown; allowed: {', '.join(channels)}")
+    if args.points < 1:
+        raise ParameterError(f"--points = {args.points}: allowed: >= 1")
+    return SweepSettings(name, params.transient_periods, args.points, args.channel, args.lyapunov_periods)
+
+
+def _check_out(path: str | None, suffixes: tuple[str, ...]) -> None:
+    if path is None:
+        return
+    out = Path(path)
+    if out.suffix.lower() not in suffixes:
+        raise ParameterError(f"{path!r}: unknown extension {out.suffix!r}; allowed: {', '.join(suffixes)}")
+    if not out.parent.exists():
+        raise ParameterError(f"{path!r}: directory {str(out.parent)!r} does not exist")
+
+
+def cmd_bifurcate(args: argparse.Namespace) -> int:
+    from .analysis.bifurcation import sweep, sweepable, to_arrays, values_between
+    from .analysis.plots import bifurcation_plot
+
+    sweepable(args.param)
+    params = _parameters(args)
+    settings = _settings(args, args.param, params)
+    _check_out(args.out, (".npz",))
+    _check_out(args.plot, (".png", ".pdf", ".svg"))
+    values = values_between(args.start, args.stop, args.num)
+    branches = {"up": [("up", values)], "down": [("down", values[::-1])],
+                "both": [("up", values), ("down", values[::-1])]}[args.direction]
+    progress = Progress(len(values) * len(branches), f"bifurcate {args.param}")
+    start = time.perf_counter()
+    results, labels = [], []
+    state = None
+    for branch, vals in branches:
+        pts, state = sweep(params, settings, vals, args.workers, args.scheduler, progress,
+                           initial_state=state if branch == "down" and args.workers == 1 else None)
+        results += pts
+        labels += [branch] * len(pts)
+    wall = time.perf_counter() - start
+    arrays = to_arrays(results)
+    arrays["branch"] = np.array(labels)
+    counts: dict[str, int] = {}
+    for m in arrays["motion"]:
+        counts[str(m)] = counts.get(str(m), 0) + 1
+    if args.out:
+        np.savez_compressed(args.out, **arrays, parameter=args.param, channel=args.channel,
+                            parameters=np.array(json.dumps(params.as_dict())), wall_s=wall)
+    if args.plot:
+        bifurcation_plot(args.plot, arrays["values"], arrays["poincare"], arrays["lyapunov"], arrays["motion"],
+                         args.param, args.channel, args.title or f"{args.param} sweep ({args.direction})")
+    print(json.dumps({"parameter": args.param, "values": len(results), "wall_s": round(wall, 2),
+                      "values_per_minute": round(60 * len(results) / wall, 1) if wall > 0 else None,
+                      "workers": args.workers, "motion_counts": counts, "out": args.out, "plot": args.plot}))
+    return 0
+
+
+def cmd_classify(args: argparse.Namespace) -> int:
+    from .analysis.bifurcation import analyse_value
+
+    params = _parameters(args)
+    settings = _settings(args, "xi", params)
+    stepper = MeshStepper(params)
+    start = time.perf_counter()
+    points, motion = analyse_value(stepper, settings)
+    result = motion.as_dict()
+    result.update(xi=params.xi, omega_m=params.omega_m, backlash=params.backlash, channel=args.channel,
+                  points=len(points), chaos_decided_by="lyapunov" if args.lyapunov_periods > 0 else "0-1 test",
+                  wall_s=round(time.perf_counter() - start, 3))
+    print(json.dumps(result))
+    return 0
+
+
+def cmd_figure(args: argparse.Namespace) -> int:
+    from .analysis.plots import four_panel_figure
+
+    params = _parameters(args)
+    _check_out(args.out, (".png", ".pdf", ".svg"))
+    stepper = MeshStepper(params)
+    channels = list(stepper.train.channels)
+    if args.channel not in channels:
+        raise ParameterError(f"--channel {args.channel!r}: unknown; allowed: {', '.join(channels)}")
+    transient = int(np.ceil(params.transient_periods * stepper.mesh_period / stepper.dtau_sample))
+    n = int(np.ceil(args.periods * stepper.mesh_period / stepper.dtau_sample))
+    block = run_simulation(stepper, n, transient)
+    col = channels.index(args.channel)
+    title = args.title or (f"xi = {params.xi:g}, omega_m = {params.omega_m:g}, backlash = {params.backlash:g}")
+    four_panel_figure(args.out, block.tau, block.x[:, col], block.xdot[:, col], block.poincare_x[:, col],
+                      block.poincare_xdot[:, col], params.omega_m, args.channel, title)
+    print(json.dumps({"out": args.out, "samples": len(block), "poincare_points": len(block.poincare_tau)}))
+    return 0
+
+
+def cmd_regime_map(args: argparse.Namespace) -> int:
+    from .analysis.bifurcation import SweepSettings, sweep, sweepable, values_between
+    from .analysis.plots import regime_map_plot
+
+    (xname, xa, xb, nx), (yname, ya, yb, ny) = args.x, args.y
+    for name in (xname, yname):
+        sweepable(name)
+    xv, yv = values_between(float(xa), float(xb), int(nx)), values_between(float(ya), float(yb), int(ny))
+    base = _parameters(args)
+    settings = _settings(args, xname, base)
+    _check_out(args.out, (".npz",))
+    _check_out(args.plot, (".png", ".pdf", ".svg"))
+    progress = Progress(len(xv) * len(yv), "regime-map")
+    labels: list[str] = []
+    codes = np.zeros((len(yv), len(xv)), dtype=int)
+    lyap = np.zeros((len(yv), len(xv)))
+    start = time.perf_counter()
+    for i, y in enumerate(yv):  # continuation along x within each row; rows split over workers by sweep()
+        row_params = base.replace(**{yname: y}) if yname != "input_speed" else base.replace(input_speed=y)
+        pts, _ = sweep(row_params, SweepSettings(xname, settings.transient_periods, settings.points,
+                                                 settings.channel, settings.lyapunov_periods),
+                       xv, args.workers, args.scheduler, progress)
+        for j, p in enumerate(pts):
+            if p.motion.label not in labels:
+                labels.append(p.motion.label)
+            codes[i, j] = labels.index(p.motion.label)
+            lyap[i, j] = p.motion.lyapunov
+    wall = time.perf_counter() - start
+    order = sorted(labels, key=lambda s: (not s.startswith("period"), int(s.split("-")[1]) if s.startswith("period")
+                                          else 0, s))
+    remap = np.array([order.index(lbl) for lbl in labels]) if labels else np.zeros(0, dtype=int)
+    codes = remap[codes] if labels else codes
+    if args.out:
+        np.savez_compressed(args.out, x_values=xv, y_values=yv, x_name=xname, y_name=yname, motion_code=codes,
+                            motion_labels=np.array(order), lyapunov=lyap)
+    if args.plot:
+        regime_map_plot(args.plot, np.array(xv), np.array(yv), codes, lyap, xname, yname, order)
+    print(json.dumps({"cells": codes.size, "wall_s": round(wall, 2), "labels": order, "out": args.out,
+                      "plot": args.plot}))
+    return 0
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", action="append", metavar="FILE",
+                   help="ROS 2 parameter file (repeatable; later files override earlier). Default: the paper preset")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
+    p.add_argument("--transient-periods", type=int, help="mesh periods integrated and discarded first")
+
+
+def _analysis_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--points", type=int, default=100, help="Poincare points recorded per value")
+    p.add_argument("--channel", default="x_r1p1", help="channel of the Poincare values")
+    p.add_argument("--lyapunov-periods", type=int, default=400,
+                   help="mesh periods for the largest Lyapunov exponent (0: decide chaos by the 0-1 test)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gear-dynamics", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -170,6 +347,47 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", help="write samples: .npz or .csv")
     sim.add_argument("--json", action="store_true", help="print the summary as JSON")
     sim.set_defaults(func=cmd_simulate)
+
+    bif = sub.add_parser("bifurcate", help="bifurcation diagram with continuation")
+    _common(bif)
+    _analysis_options(bif)
+    bif.add_argument("--param", required=True, help="parameter to sweep (any float parameter, or input_speed)")
+    bif.add_argument("--start", type=float, required=True)
+    bif.add_argument("--stop", type=float, required=True)
+    bif.add_argument("--num", type=int, required=True)
+    bif.add_argument("--direction", choices=("up", "down", "both"), default="up")
+    bif.add_argument("--out", help="results (.npz)")
+    bif.add_argument("--plot", help="diagram (.png, .pdf, .svg)")
+    bif.add_argument("--title", help="plot title")
+    bif.add_argument("--workers", type=int, default=1, help="local processes (segments run side by side)")
+    bif.add_argument("--scheduler", help="address of a Dask distributed scheduler (tcp://host:port)")
+    bif.set_defaults(func=cmd_bifurcate)
+
+    reg = sub.add_parser("regime-map", help="two-parameter map of the motion class and Lyapunov exponent")
+    _common(reg)
+    _analysis_options(reg)
+    reg.add_argument("--x", nargs=4, required=True, metavar=("NAME", "A", "B", "N"))
+    reg.add_argument("--y", nargs=4, required=True, metavar=("NAME", "A", "B", "N"))
+    reg.add_argument("--out", help="results (.npz)")
+    reg.add_argument("--plot", help="map (.png, .pdf, .svg)")
+    reg.add_argument("--workers", type=int, default=1)
+    reg.add_argument("--scheduler", help="address of a Dask distributed scheduler")
+    reg.set_defaults(func=cmd_regime_map)
+
+    fig = sub.add_parser("figure", help="the paper's four panels for one parameter set")
+    _common(fig)
+    fig.add_argument("--periods", type=float, default=300, help="recorded mesh periods")
+    fig.add_argument("--sample-rate", type=float, default=204800.0,
+                     help="output sample rate, Hz (default 4 x 51.2 kHz, for smooth trajectories)")
+    fig.add_argument("--channel", default="x_r1p1")
+    fig.add_argument("--out", required=True, help="image (.png, .pdf, .svg)")
+    fig.add_argument("--title")
+    fig.set_defaults(func=cmd_figure)
+
+    cls = sub.add_parser("classify", help="print the motion class as one JSON object")
+    _common(cls)
+    _analysis_options(cls)
+    cls.set_defaults(func=cmd_classify)
     return parser
 
 
