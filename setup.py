@@ -22,6 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "gear-dynamics = gear_dynamics_ros.cli:main",
+            "sim_node = gear_dynamics_ros.nodes.sim_node:main",
         ],
     },
 )

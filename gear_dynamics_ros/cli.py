@@ -232,7 +232,8 @@ def cmd_bifurcate(args: argparse.Namespace) -> int:
                             parameters=np.array(json.dumps(params.as_dict())), wall_s=wall)
     if args.plot:
         bifurcation_plot(args.plot, arrays["values"], arrays["poincare"], arrays["lyapunov"], arrays["motion"],
-                         args.param, args.channel, args.title or f"{args.param} sweep ({args.direction})")
+                         args.param, args.channel, args.title or f"{args.param} sweep ({args.direction})",
+                         arrays["branch"])
     print(json.dumps({"parameter": args.param, "values": len(results), "wall_s": round(wall, 2),
                       "values_per_minute": round(60 * len(results) / wall, 1) if wall > 0 else None,
                       "workers": args.workers, "motion_counts": counts, "out": args.out, "plot": args.plot}))

@@ -29,20 +29,32 @@ def power_spectrum(x: np.ndarray, sample_interval: float) -> tuple[np.ndarray, n
 
 
 def bifurcation_plot(path: str | Path, values: np.ndarray, poincare: np.ndarray, lyapunov: np.ndarray,
-                     motion: np.ndarray, name: str, channel: str, title: str = "") -> None:
+                     motion: np.ndarray, name: str, channel: str, title: str = "",
+                     branch: np.ndarray | None = None) -> None:
+    """Poincare values against the parameter, coloured by class; one panel per sweep direction."""
     plt = _pyplot()
-    fig, (ax, axl) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
-    for v, pts, label in zip(values, poincare, motion):
-        kind = "period" if str(label).startswith("period") else str(label)
-        ax.scatter(np.full(len(pts), v), pts, s=0.8, color=MOTION_COLOURS.get(kind, "k"), linewidths=0)
-    ax.set_ylabel(f"Poincare {channel} (dimensionless)")
+    branch = np.full(len(values), "up") if branch is None else np.asarray(branch)
+    names = list(dict.fromkeys(branch.tolist()))
+    fig, axes = plt.subplots(len(names) + 1, 1, figsize=(8, 3.2 * len(names) + 2), sharex=True,
+                             gridspec_kw={"height_ratios": [3] * len(names) + [1.2]})
     handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=k) for k, c in MOTION_COLOURS.items()]
-    ax.legend(handles=handles, loc="best", fontsize=8)
-    ax.set_title(title or f"bifurcation in {name}")
-    axl.plot(values, lyapunov, ".-", ms=3, lw=0.8, color="k")
+    for ax, b in zip(axes[:-1], names):
+        for v, pts, label in zip(values[branch == b], poincare[branch == b], motion[branch == b]):
+            kind = "period" if str(label).startswith("period") else str(label)
+            ax.scatter(np.full(len(pts), v), pts, s=0.8, color=MOTION_COLOURS.get(kind, "k"), linewidths=0)
+        ax.set_ylabel(f"Poincare {channel}")
+        ax.set_title(f"{title or 'bifurcation in ' + name}" + (f" - sweep {b}" if len(names) > 1 else ""), fontsize=10)
+        ax.legend(handles=handles, loc="best", fontsize=8)
+    axl = axes[-1]
+    for b, style in zip(names, ("k.-", "m.--")):
+        keep = branch == b
+        order = np.argsort(values[keep])
+        axl.plot(values[keep][order], lyapunov[keep][order], style, ms=3, lw=0.8, label=b)
     axl.axhline(0.0, color="0.6", lw=0.8)
     axl.set_ylabel("largest Lyapunov\n(per mesh period)")
     axl.set_xlabel(name)
+    if len(names) > 1:
+        axl.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -84,8 +96,16 @@ def regime_map_plot(path: str | Path, xv: np.ndarray, yv: np.ndarray, codes: np.
     from matplotlib.colors import ListedColormap
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 5))
-    colours = ["tab:blue", "tab:cyan", "tab:purple", "tab:olive", "tab:green", "tab:red", "0.5"]
-    cmap = ListedColormap(colours[: max(1, len(labels))])
+    # one colour per label: periods in shades of blue, quasi-periodic green, chaotic red
+    periods = [lbl for lbl in labels if lbl.startswith("period")]
+    blues = plt.get_cmap("Blues")
+    colours = []
+    for lbl in labels:
+        if lbl.startswith("period"):
+            colours.append(blues(0.35 + 0.6 * periods.index(lbl) / max(1, len(periods) - 1)))
+        else:
+            colours.append(MOTION_COLOURS.get(lbl, "0.5"))
+    cmap = ListedColormap(colours or ["0.5"])
     extent = [xv[0], xv[-1], yv[0], yv[-1]]
     im = a.imshow(codes, origin="lower", aspect="auto", extent=extent, cmap=cmap, vmin=-0.5,
                   vmax=len(labels) - 0.5, interpolation="nearest")

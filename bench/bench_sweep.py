@@ -1,0 +1,43 @@
+"""Sweep throughput: parameter values per minute, 800 transient + 100 recorded periods, 1 and 2 workers.
+
+Run: .venv/bin/python bench/bench_sweep.py [--num 40] [--lyapunov-periods 0]
+Both runs are made in one invocation, so their ratio is the speed-up on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from gear_dynamics_ros.analysis.bifurcation import SweepSettings, sweep, values_between
+from gear_dynamics_ros.model.parameters import load_parameters
+
+PAPER = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--num", type=int, default=40, help="parameter values per sweep")
+    parser.add_argument("--lyapunov-periods", type=int, default=0,
+                        help="periods of the Lyapunov estimate per value (0: classification by the 0-1 test)")
+    args = parser.parse_args()
+    params = load_parameters([PAPER])
+    settings = SweepSettings("xi", 800, 100, "x_r1p1", args.lyapunov_periods)
+    values = values_between(0.02, 0.12, args.num)
+    sweep(params, settings, values[:1])  # load the compiled kernel
+    print(f"# sweep of xi over {args.num} values, 800 transient + 100 recorded periods, "
+          f"Lyapunov periods {args.lyapunov_periods}")
+    print("| workers | wall (s) | values per minute | speed-up |")
+    print("|---|---|---|---|")
+    base = None
+    for workers in (1, 2):
+        start = time.perf_counter()
+        sweep(params, settings, values, workers=workers)
+        wall = time.perf_counter() - start
+        base = base or wall
+        print(f"| {workers} | {wall:.2f} | {60 * args.num / wall:.0f} | {base / wall:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""Packing and decoding of the batched sample streams (std_msgs only, no physics).
+
+There is no standard ROS message for batched high-rate signals, so the
+simulation publishes them as ``std_msgs/Float64MultiArray`` with this mapping:
+
+``mesh_displacement``
+    One message per batch, row-major, ``layout.dim[0]`` = ("samples", n, n * c),
+    ``layout.dim[1]`` = ("channels", c, c), ``data_offset`` 0, with
+    c = 1 + 2 * coordinates. Column 0 is the simulated time t in s
+    (t = tau / w_d), then the coordinates' xbar (dimensionless, x / b_c), then
+    their dxbar/dtau (dimensionless). Samples are uniform at ``sample_rate_hz``.
+``poincare``
+    The Poincare events (stage-1 mesh phase = 2 pi k) of a batch, same layout
+    with dim[0] labelled "events" and c = 2 + 2 * coordinates: t (s), tau
+    (dimensionless), xbar, dxbar/dtau. Batches without events publish nothing.
+``mesh_displacement/description``
+    Latched ``std_msgs/String`` with the JSON document of
+    :func:`stream_description` (sample rate, column names, units, scales).
+
+SI: x [m] = xbar * nominal_clearance_m, t [s] = tau / w_d_rad_s,
+dx/dt [m/s] = dxbar/dtau * nominal_clearance_m * w_d_rad_s.
+"""
+
+from __future__ import annotations
+
+import json
+from array import array
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+
+SAMPLES_LABEL = "samples"
+EVENTS_LABEL = "events"
+CHANNELS_LABEL = "channels"
+VELOCITY_PREFIX = "xdot_"
+
+
+def sample_columns(channels: Sequence[str]) -> list[str]:
+    """Column names of ``mesh_displacement``: t, the channels, the xdot_ channels."""
+    return ["t"] + list(channels) + [VELOCITY_PREFIX + c for c in channels]
+
+
+def poincare_columns(channels: Sequence[str]) -> list[str]:
+    """Column names of ``poincare``: t, tau, the channels, the xdot_ channels."""
+    return ["t", "tau"] + list(channels) + [VELOCITY_PREFIX + c for c in channels]
+
+
+def _pack(rows: np.ndarray, row_label: str) -> Float64MultiArray:
+    rows = np.ascontiguousarray(rows, dtype=np.float64)
+    n, c = rows.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [
+        MultiArrayDimension(label=row_label, size=n, stride=n * c),
+        MultiArrayDimension(label=CHANNELS_LABEL, size=c, stride=c),
+    ]
+    msg.layout.data_offset = 0
+    msg.data = array("d", rows.tobytes())  # far faster than assigning the numpy array
+    return msg
+
+
+def pack_samples(t: np.ndarray, x: np.ndarray, xdot: np.ndarray) -> Float64MultiArray:
+    """One ``mesh_displacement`` message: t (s, (n,)), xbar and dxbar/dtau ((n, coordinates))."""
+    return _pack(np.column_stack((t, x, xdot)), SAMPLES_LABEL)
+
+
+def pack_poincare(t: np.ndarray, tau: np.ndarray, x: np.ndarray, xdot: np.ndarray) -> Float64MultiArray:
+    """One ``poincare`` message: t (s), tau (dimensionless), xbar, dxbar/dtau, one row per event."""
+    return _pack(np.column_stack((t, tau, x, xdot)), EVENTS_LABEL)
+
+
+def _unpack(msg: Float64MultiArray, row_label: str) -> np.ndarray:
+    dims = msg.layout.dim
+    if len(dims) != 2 or dims[0].label != row_label or dims[1].label != CHANNELS_LABEL:
+        seen = [(d.label, d.size) for d in dims]
+        raise ValueError(f"layout {seen}: expected [({row_label!r}, n), ({CHANNELS_LABEL!r}, c)]")
+    n, c = dims[0].size, dims[1].size
+    data = np.frombuffer(msg.data, dtype=np.float64)  # no copy
+    offset = msg.layout.data_offset
+    if len(data) < offset + n * c:
+        raise ValueError(f"data has {len(data)} values; the layout needs {offset + n * c}")
+    return data[offset : offset + n * c].reshape(n, c)
+
+
+def decode_batch(msg: Float64MultiArray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t in s (n,), xbar (n, coordinates), dxbar/dtau (n, coordinates)) of a ``mesh_displacement`` message."""
+    rows = _unpack(msg, SAMPLES_LABEL)
+    nc = (rows.shape[1] - 1) // 2
+    return rows[:, 0], rows[:, 1 : 1 + nc], rows[:, 1 + nc :]
+
+
+def decode_poincare(msg: Float64MultiArray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t in s, tau, xbar, dxbar/dtau) of a ``poincare`` message, one row per event."""
+    rows = _unpack(msg, EVENTS_LABEL)
+    nc = (rows.shape[1] - 2) // 2
+    return rows[:, 0], rows[:, 1], rows[:, 2 : 2 + nc], rows[:, 2 + nc :]
+
+
+def stream_description(
+    channels: Sequence[str],
+    sample_rate_hz: float,
+    w_d_rad_s: float,
+    nominal_clearance_m: float,
+    parameters: Mapping[str, Any],
+) -> dict[str, Any]:
+    """The JSON document of ``mesh_displacement/description``."""
+    columns = sample_columns(channels)
+    units = {"t": "s", "tau": "dimensionless (tau = w_d t)"}
+    units.update({c: "dimensionless (xbar = x / b_c)" for c in channels})
+    units.update({VELOCITY_PREFIX + c: "dimensionless (dxbar/dtau)" for c in channels})
+    return {
+        "sample_rate_hz": float(sample_rate_hz),
+        "columns": columns,
+        "poincare_columns": poincare_columns(channels),
+        "units": units,
+        "w_d_rad_s": float(w_d_rad_s),
+        "nominal_clearance_m": float(nominal_clearance_m),
+        "layout": (
+            "std_msgs/Float64MultiArray, row-major; dim[0] 'samples' (poincare: 'events'), "
+            "dim[1] 'channels' = len(columns); one message per batch"
+        ),
+        "si": {
+            "t_s": "tau / w_d_rad_s (column t is already in s)",
+            "x_m": "xbar * nominal_clearance_m",
+            "xdot_m_per_s": "xdot * nominal_clearance_m * w_d_rad_s",
+        },
+        "parameters": dict(parameters),
+    }
+
+
+def pack_description(description: Mapping[str, Any]) -> String:
+    return String(data=json.dumps(description))
+
+
+def decode_description(msg: String) -> dict[str, Any]:
+    return json.loads(msg.data)

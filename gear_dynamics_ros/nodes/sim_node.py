@@ -1,0 +1,572 @@
+"""sim_node: the gear train as a live virtual vibration sensor.
+
+Wires ROS parameters, topics and timers around :class:`MeshStepper`; all
+numerics are the stepper's, all message layouts are :mod:`.messages`'.
+
+Parameters: every key of the model schema (defaults: the ``paper`` preset),
+plus ``input_speed`` (rad/s of sun 1, the same value as ``omega_m``),
+``realtime``, ``batch_rate``, ``speed_ramp_limit`` and ``max_backlog``.
+At runtime ``xi``, ``omega_m`` / ``input_speed``, ``backlash``, ``torque_in``,
+``speed_ramp_limit`` and ``max_backlog`` can change; the rest is read-only.
+
+Topics: subscribes ``speed`` and ``damping`` (std_msgs/Float64); publishes
+``mesh_displacement``, ``poincare`` (std_msgs/Float64MultiArray),
+``mesh_displacement/description`` (std_msgs/String, latched JSON),
+``/diagnostics`` and, with ``realtime: false``, ``/clock``. The layouts are
+documented in :mod:`.messages`.
+
+Real time: each batch integrates the samples due since the first batch
+(wall-clock elapsed * sample_rate), at most MAX_BATCH_FACTOR nominal batches at
+once. A backlog beyond ``max_backlog`` seconds is dropped: the schedule skips
+ahead (counted, logged, WARN on /diagnostics) while the published simulated
+time stays contiguous; it then lags the wall clock by the dropped time.
+
+/diagnostics (about 1 Hz, one status "sim_node: simulation"): level OK, or WARN
+for a refused input or a skip, ERROR for a divergence since the last report; keys
+real_time_factor (simulated s per wall s since the last report), compute_share
+(wall-time fraction spent integrating and publishing), process_cpu_share,
+samples_behind, batches, late_batches (batches more than one batch period behind),
+skips, dropped_samples, xi, omega_m, input_speed_rad_s (and its ramp target),
+backlash, torque_in_N_m, integrator_step_tau/_s, simulated_time_s,
+refused_inputs, last_refused_input, restarts, last_divergence.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64, Float64MultiArray, String
+
+from ..model.parameters import (
+    PARAMETER_SPECS,
+    SPECS_BY_NAME,
+    GearTrainParameters,
+    ParameterError,
+    ParameterSpec,
+    default_preset_path,
+    read_parameter_file,
+    validate,
+)
+from ..solver.stepper import MeshStepper
+from . import messages
+
+NODE_NAME = "sim_node"
+#: model parameters that may change while the simulation runs
+RUNTIME_MODEL = ("xi", "omega_m", "backlash", "torque_in")
+#: a realtime batch never integrates more than this many nominal batches (the rest waits or is dropped)
+MAX_BATCH_FACTOR = 4
+DIAGNOSTICS_PERIOD_S = 1.0
+
+_TYPES = {
+    "float": ParameterType.PARAMETER_DOUBLE,
+    "int": ParameterType.PARAMETER_INTEGER,
+    "bool": ParameterType.PARAMETER_BOOL,
+    "str": ParameterType.PARAMETER_STRING,
+    "float[]": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "int[]": ParameterType.PARAMETER_INTEGER_ARRAY,
+}
+_TYPE_NAMES = {v: k for k, v in _TYPES.items()}
+
+#: node (not model) parameters: name -> (default, unit, description, low, high, runtime)
+NODE_PARAMETERS: dict[str, tuple[Any, str, str, float | None, float | None, bool]] = {
+    "realtime": (True, "", "true: simulated time follows the wall clock; false: as fast as possible, publishing /clock",
+                 None, None, False),
+    "batch_rate": (100.0, "Hz", "messages per second of wall clock (realtime) or of simulated time", 1.0, 1000.0, False),
+    "speed_ramp_limit": (0.0, "rad/s^2", "largest rate of change of the input speed, applied per batch; 0 = instantaneous",
+                         0.0, 1e9, True),
+    "max_backlog": (0.5, "s", "realtime: a backlog beyond this is dropped (the schedule skips ahead)", 0.01, 60.0, True),
+}
+
+
+def _descriptor(name: str, kind: str, unit: str, text: str, low: float | None, high: float | None,
+                runtime: bool, allowed: str) -> ParameterDescriptor:
+    unit_text = f" [{unit}]" if unit else ""
+    access = "changeable at runtime" if runtime else "read-only at runtime (restart the node to change it)"
+    d = ParameterDescriptor(
+        name=name,
+        type=_TYPES[kind],
+        description=f"{text}{unit_text}; {access}",
+        additional_constraints=f"allowed: {allowed}",
+        read_only=not runtime,
+    )
+    if low is not None and high is not None:
+        if kind == "float":
+            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+        elif kind == "int":
+            d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+    return d
+
+
+def _spec_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    low = 0.0 if spec.positive and spec.low is None else spec.low
+    return _descriptor(spec.name, spec.kind, spec.unit, spec.description, low, spec.high,
+                       spec.name in RUNTIME_MODEL, spec.allowed())
+
+
+def _ros_value(spec: ParameterSpec, value: Any) -> Any:
+    """A preset value in the type the ROS parameter is declared with."""
+    if spec.kind == "float":
+        return float(value)
+    if spec.kind == "float[]":
+        return [float(v) for v in value]
+    if spec.kind == "int[]":
+        return [int(v) for v in value]
+    return value
+
+
+def _stamp(seconds: float) -> Time:
+    sec = math.floor(seconds)
+    return Time(sec=int(sec), nanosec=min(round((seconds - sec) * 1e9), 999_999_999))
+
+
+class SimNode(Node):
+    """Streams the simulated mesh displacements at the wall clock's pace (or as fast as possible)."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        preset = read_parameter_file(default_preset_path("paper"))
+        values: dict[str, Any] = {}
+        for spec in PARAMETER_SPECS:
+            default = _ros_value(spec, preset[spec.name])
+            if isinstance(default, list) and not default:  # an empty list has no type of its own
+                default = Parameter.Type.DOUBLE_ARRAY if spec.kind == "float[]" else Parameter.Type.INTEGER_ARRAY
+            value = self.declare_parameter(spec.name, default, _spec_descriptor(spec)).value
+            values[spec.name] = [] if value is None else value
+        self._params: GearTrainParameters = validate(values)
+        self._node = {}
+        for name, (default, unit, text, low, high, runtime) in NODE_PARAMETERS.items():
+            kind = "bool" if isinstance(default, bool) else "float"
+            allowed = "true or false" if kind == "bool" else f"a float in [{low:g}, {high:g}]"
+            desc = _descriptor(name, kind, unit, text, low, high, runtime, allowed)
+            self._node[name] = self.declare_parameter(name, default, desc).value
+        for name in ("batch_rate", "speed_ramp_limit", "max_backlog"):
+            reason = self._check_node_value(name, self._node[name])
+            if reason:
+                raise ParameterError(reason)
+
+        self._stepper = MeshStepper(self._params)
+        train = self._stepper.train
+        self._max_speed = train.input_speed(SPECS_BY_NAME["omega_m"].high)
+        speed_desc = _descriptor(
+            "input_speed", "float", "rad/s", "angular speed of sun 1; the same value as omega_m (set either)",
+            0.0, self._max_speed, True, f"a finite speed in (0, {self._max_speed:g}] rad/s",
+        )
+        derived = train.input_speed(self._params.omega_m)
+        speed = self.declare_parameter("input_speed", derived, speed_desc).value
+        if not math.isclose(speed, derived, rel_tol=1e-9):  # the parameter file gave input_speed: it wins
+            reason = self._check_speed(speed)
+            if reason:
+                raise ParameterError(reason)
+            self._params = self._params.replace(omega_m=train.omega_from_input_speed(speed))
+            self._stepper.omega_m = self._params.omega_m
+            self.set_parameters([Parameter("omega_m", Parameter.Type.DOUBLE, self._params.omega_m)])
+        self._speed_target = self._stepper.input_speed
+
+        self._rate = self._stepper.sample_rate
+        self._realtime = bool(self._node["realtime"])
+        self._nominal = max(1, round(self._rate / self._node["batch_rate"]))
+        # transient (MODEL.md): integrated, not published
+        transient = self._stepper.advance_periods(self._params.transient_periods)
+        if transient.diverged:
+            self.get_logger().error("the state diverged during the transient; restarting from the initial state")
+            self._stepper.restart()
+
+        # ---- status counters (wall-clock seconds from time.monotonic)
+        self._t0: float | None = None  # wall time of the realtime schedule's origin
+        self._index0 = 0  # sample index due at _t0
+        self._dropped_samples = 0
+        self._skips = 0
+        self._late_batches = 0
+        self._batches = 0
+        self._restarts = 0
+        self._last_divergence = "none"
+        self._refused = 0
+        self._last_refused = "none"
+        self._events: dict[str, tuple[bytes, str, int]] = {}  # kind -> (level, last text, count) since last report
+        self._busy_s = 0.0
+        self._last_warn = -math.inf
+        self._diag_wall = time.monotonic()
+        self._diag_cpu = time.process_time()
+        self._diag_busy = 0.0
+        self._diag_index = int(self._stepper.sample_index[0])
+        self._syncing = False
+
+        # ---- topics
+        data_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._samples_pub = self.create_publisher(Float64MultiArray, "mesh_displacement", data_qos)
+        self._poincare_pub = self.create_publisher(Float64MultiArray, "poincare", data_qos)
+        self._description_pub = self.create_publisher(String, "mesh_displacement/description", latched)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10)
+        self.create_subscription(Float64, "speed", self._on_speed, 10)
+        self.create_subscription(Float64, "damping", self._on_damping, 10)
+
+        self.add_pre_set_parameters_callback(self._before_set)
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        period = 1.0 / self._node["batch_rate"] if self._realtime else 0.0
+        self.create_timer(period, self._on_batch, clock=steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
+        self._publish_description()
+        self.get_logger().info(
+            f"simulating at {self._rate:g} samples/s, {self._nominal} per batch, "
+            f"{'real time' if self._realtime else 'as fast as possible (publishing /clock)'}; "
+            f"xi = {self._stepper.xi:g}, omega_m = {self._stepper.omega_m:g} "
+            f"(input speed {self._stepper.input_speed:.6g} rad/s), backlash = {self._stepper.backlash:g}"
+        )
+
+    # ------------------------------------------------------------------ batches
+
+    def _on_batch(self) -> None:
+        start = time.perf_counter()
+        st = self._stepper
+        index = int(st.sample_index[0])
+        if self._realtime:
+            now = time.monotonic()
+            if self._t0 is None:
+                self._t0, self._index0 = now, index
+            due = self._index0 + int((now - self._t0) * self._rate) - index
+            if due > self._node["max_backlog"] * self._rate:
+                drop = due - self._nominal
+                self._index0 -= drop  # the schedule skips ahead; simulated time stays contiguous
+                self._dropped_samples += drop
+                self._skips += 1
+                text = (f"cannot keep up: {due / self._rate:.3f} s behind the wall clock "
+                        f"(max_backlog {self._node['max_backlog']:g} s); skipping ahead, dropped {drop} samples "
+                        f"({self._dropped_samples} in all)")
+                self._event("backlog", DiagnosticStatus.WARN, text)
+                if now - self._last_warn > 1.0:
+                    self.get_logger().warn(text)
+                    self._last_warn = now
+                due = self._nominal
+            if due > 2 * self._nominal:
+                self._late_batches += 1
+            n = min(due, MAX_BATCH_FACTOR * self._nominal)
+            if n <= 0:
+                return
+        else:
+            n = self._nominal
+        self._apply_ramp(n)
+        block = st.advance(n)
+        ok_x = np.isfinite(block.x).all(axis=1) & np.isfinite(block.xdot).all(axis=1)
+        keep = len(block) if ok_x.all() else int(np.argmin(ok_x))
+        if keep:
+            t = st.seconds(block.tau[:keep])
+            self._samples_pub.publish(messages.pack_samples(t, block.x[:keep], block.xdot[:keep]))
+            ev = np.isfinite(block.poincare_x).all(axis=1) & (block.poincare_tau <= block.tau[keep - 1])
+            if ev.any():
+                self._poincare_pub.publish(messages.pack_poincare(
+                    st.seconds(block.poincare_tau[ev]), block.poincare_tau[ev],
+                    block.poincare_x[ev], block.poincare_xdot[ev],
+                ))
+            if self._clock_pub is not None:
+                self._clock_pub.publish(ClockMsg(clock=_stamp(float(t[-1]))))
+        self._batches += 1
+        if block.diverged or keep < len(block):
+            tau = float(block.tau[-1]) if len(block) else float(st.tau[0])
+            self._last_divergence = (
+                f"t = {st.seconds(tau):.6f} s: {'|x| or |dx| beyond limit' if block.diverged else 'non-finite data'}"
+                f" at xi = {st.xi:g}, omega_m = {st.omega_m:g}, backlash = {st.backlash:g}; "
+                f"{len(block) - keep} samples discarded; restarted from the initial state"
+            )
+            self.get_logger().error(f"simulation diverged at {self._last_divergence}")
+            self._event("divergence", DiagnosticStatus.ERROR, "diverged at " + self._last_divergence)
+            st.restart()
+            self._restarts += 1
+        self._busy_s += time.perf_counter() - start
+
+    def _apply_ramp(self, n: int) -> None:
+        """Move the speed towards the target, by at most speed_ramp_limit * (n / sample_rate)."""
+        st = self._stepper
+        if st.omega_m == self._params.omega_m:
+            return
+        current, target = st.input_speed, self._speed_target
+        step = self._node["speed_ramp_limit"] * n / self._rate
+        if step == 0.0 or abs(target - current) <= step:
+            st.omega_m = self._params.omega_m  # exactly the target
+        else:
+            st.input_speed = current + math.copysign(step, target - current)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _check_speed(self, value: Any) -> str | None:
+        allowed = f"allowed: a finite speed in (0, {self._max_speed:g}] rad/s"
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"input_speed = {value!r}: wrong type {type(value).__name__}; {allowed}"
+        if not math.isfinite(value):
+            return f"input_speed = {value!r} rad/s: not a finite number; {allowed}"
+        if not 0.0 < value <= self._max_speed:
+            return f"input_speed = {value!r} rad/s: out of range; {allowed}"
+        return None
+
+    def _check_node_value(self, name: str, value: Any) -> str | None:
+        _, unit, _, low, high, _ = NODE_PARAMETERS[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return f"{name} = {value!r}: allowed: a finite float in [{low:g}, {high:g}] {unit}"
+        if not low <= value <= high:
+            return f"{name} = {value!r} {unit}: out of range; allowed: [{low:g}, {high:g}] {unit}"
+        return None
+
+    def _refuse(self, source: str, reason: str) -> None:
+        self._refused += 1
+        self._last_refused = f"{source}: {reason}"
+        self._event("refused", DiagnosticStatus.WARN, "refused " + self._last_refused)
+        self.get_logger().warn(f"refused {self._last_refused}; the simulation continues unchanged")
+
+    def _event(self, kind: str, level: bytes, text: str) -> None:
+        """Something the next diagnostics message must report (its level and last text)."""
+        count = self._events[kind][2] + 1 if kind in self._events else 1
+        self._events[kind] = (level, text, count)
+
+    def _on_speed(self, msg: Float64) -> None:
+        reason = self._check_speed(msg.data)
+        if reason:
+            self._refuse("topic 'speed'", reason)
+            return
+        self._set_from_topic("speed", Parameter("input_speed", Parameter.Type.DOUBLE, float(msg.data)))
+
+    def _on_damping(self, msg: Float64) -> None:
+        try:
+            self._params.replace(xi=msg.data)
+        except ParameterError as err:
+            self._refuse("topic 'damping'", str(err))
+            return
+        self._set_from_topic("damping", Parameter("xi", Parameter.Type.DOUBLE, float(msg.data)))
+
+    def _set_from_topic(self, topic: str, param: Parameter) -> None:
+        result = self.set_parameters([param])[0]
+        if not result.successful:
+            self._refuse(f"topic {topic!r}", result.reason)
+
+    # ------------------------------------------------------------------ parameters
+
+    def _validate(self, params: list[Parameter]) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
+        """(reason for refusal or None, model changes, node-parameter changes), without side effects."""
+        model: dict[str, Any] = {}
+        node: dict[str, Any] = {}
+        speed = None
+        for p in params:
+            name = p.name
+            if name in SPECS_BY_NAME or name in NODE_PARAMETERS or name == "input_speed":
+                if self.has_parameter(name) and self.describe_parameter(name).read_only:
+                    reason = (f"{name} is read-only at runtime (it fixes the model's matrices, the stream layout "
+                              "or the scheduling); restart the node with the new value")
+                    return reason, {}, {}
+                expected = self.describe_parameter(name).type
+                if p.type_.value != expected:
+                    reason = f"{name} = {p.value!r}: wrong type {p.type_.name}; allowed: {_TYPE_NAMES.get(expected)}"
+                    return reason, {}, {}
+            if name == "input_speed":
+                reason = self._check_speed(p.value)
+                if reason:
+                    return reason, {}, {}
+                speed = float(p.value)
+            elif name in RUNTIME_MODEL:
+                model[name] = p.value
+            elif name in NODE_PARAMETERS:
+                reason = self._check_node_value(name, p.value)
+                if reason:
+                    return reason, {}, {}
+                node[name] = float(p.value)
+        if speed is not None:
+            omega = self._stepper.train.omega_from_input_speed(speed)
+            if "omega_m" in model and not math.isclose(omega, model["omega_m"], rel_tol=1e-9):
+                reason = (f"input_speed = {speed!r} rad/s gives omega_m = {omega:.9g}, but omega_m = "
+                          f"{model['omega_m']!r} was also given; allowed: one of them, or values that agree")
+                return reason, {}, {}
+            model["omega_m"] = omega
+        if model:
+            try:
+                self._params.replace(**model)
+            except ParameterError as err:
+                return str(err), {}, {}
+        return None, model, node
+
+    def _before_set(self, params: list[Parameter]) -> list[Parameter]:
+        # runs before rclpy's own range and read-only checks, so every refusal is recorded
+        if not self._syncing:
+            reason = self._validate(params)[0]
+            if reason:
+                self._refuse(f"parameter change {[p.name for p in params]}", reason)
+        return params
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        if self._syncing:
+            return SetParametersResult(successful=True)
+        reason, model, node = self._validate(params)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        self._node.update(node)
+        if not model:
+            return SetParametersResult(successful=True)
+        st = self._stepper
+        new = self._params.replace(**model)
+        if "torque_in" in model and new.torque_in != self._params.torque_in:
+            self._rebuild(new)
+        if "xi" in model:
+            self._stepper.xi = new.xi
+        if "backlash" in model:
+            self._stepper.backlash = new.backlash
+        if "omega_m" in model:
+            self._speed_target = st.train.input_speed(new.omega_m)
+            if self._node["speed_ramp_limit"] == 0.0:
+                self._stepper.omega_m = new.omega_m
+        self._params = new
+        return SetParametersResult(successful=True)
+
+    def _rebuild(self, params: GearTrainParameters) -> None:
+        """A new load needs a new stepper; it continues from the old one's state."""
+        old = self._stepper
+        new = MeshStepper(params.replace(xi=old.xi, omega_m=old.omega_m, backlash=old.backlash))
+        new.set_state(old.get_state())
+        self._stepper = new
+        self.get_logger().info(f"torque_in = {params.torque_in:g} N m: stepper rebuilt, state kept")
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        if self._syncing:
+            return
+        names = {p.name for p in params}
+        sync = None
+        if "omega_m" in names and "input_speed" not in names:
+            sync = Parameter("input_speed", Parameter.Type.DOUBLE, self._stepper.train.input_speed(self._params.omega_m))
+        elif "input_speed" in names and "omega_m" not in names:
+            sync = Parameter("omega_m", Parameter.Type.DOUBLE, self._params.omega_m)
+        if sync is not None:
+            self._syncing = True
+            try:
+                self.set_parameters([sync])
+            finally:
+                self._syncing = False
+        if names & (set(RUNTIME_MODEL) | {"input_speed"}):
+            self._publish_description()
+
+    # ------------------------------------------------------------------ status
+
+    def _resolved(self) -> dict[str, Any]:
+        out = self._params.as_dict()
+        out["input_speed"] = self._stepper.train.input_speed(self._params.omega_m)
+        out.update(self._node)
+        return out
+
+    def _publish_description(self) -> None:
+        st = self._stepper
+        doc = messages.stream_description(
+            st.train.channels, st.sample_rate, st.train.w_d, st.train.nominal_clearance, self._resolved()
+        )
+        self._description_pub.publish(messages.pack_description(doc))
+
+    def _publish_diagnostics(self) -> None:
+        st = self._stepper
+        now, cpu = time.monotonic(), time.process_time()
+        index = int(st.sample_index[0])
+        wall = max(now - self._diag_wall, 1e-9)
+        rtf = (index - self._diag_index) / self._rate / wall
+        busy = (self._busy_s - self._diag_busy) / wall
+        cpu_share = (cpu - self._diag_cpu) / wall
+        self._diag_wall, self._diag_cpu, self._diag_busy, self._diag_index = now, cpu, self._busy_s, index
+        if self._realtime and self._t0 is not None:
+            behind = str(max(0, self._index0 + int((now - self._t0) * self._rate) - index))
+        else:
+            behind = "n/a (realtime: false)"
+        events, self._events = self._events, {}
+        level = max([lvl for lvl, _, _ in events.values()], default=DiagnosticStatus.OK)
+        if events:
+            message = "; ".join(text + (f" ({n} times)" if n > 1 else "") for _, text, n in events.values())
+        else:
+            message = f"running, real-time factor {rtf:.2f}"
+        values = {
+            "real_time_factor": f"{rtf:.4f}",
+            "compute_share": f"{busy:.4f}",
+            "process_cpu_share": f"{cpu_share:.4f}",
+            "realtime": str(self._realtime).lower(),
+            "simulated_time_s": repr(float(st.seconds(index * st.dtau_sample))),
+            "samples_behind": behind,
+            "batches": str(self._batches),
+            "late_batches": str(self._late_batches),
+            "skips": str(self._skips),
+            "dropped_samples": str(self._dropped_samples),
+            "xi": repr(st.xi),
+            "omega_m": repr(st.omega_m),
+            "input_speed_rad_s": repr(st.input_speed),
+            "input_speed_target_rad_s": repr(self._speed_target),
+            "backlash": repr(st.backlash),
+            "torque_in_N_m": repr(self._params.torque_in),
+            "integrator_step_tau": repr(st.step),
+            "integrator_step_s": repr(float(st.seconds(st.step))),
+            "sample_rate_hz": repr(st.sample_rate),
+            "refused_inputs": str(self._refused),
+            "last_refused_input": self._last_refused,
+            "restarts": str(self._restarts),
+            "last_divergence": self._last_divergence,
+        }
+        status = DiagnosticStatus(
+            level=level, name=f"{self.get_name()}: simulation", message=message,
+            hardware_id="gear_dynamics_ros", values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM (or an external shutdown); returns the exit status."""
+    stop: dict[str, int | None] = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signum
+
+    # Our handlers only set a flag, and rclpy installs none of its own: the loop below then ends
+    # between two callbacks, never inside one (no half-published batch, no traceback).
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    status = 0
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = SimNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while stop["signal"] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, InvalidParameterTypeException, InvalidParameterValueException) as err:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"invalid parameters: {err}")
+        status = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,25 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!-- Fast DDS 2.x profile for the node tests: faster initial discovery announcements
+     (10 announcements 50 ms apart, lease announcement 1 s) so that two processes on
+     a busy machine match in well under a second (see shared/ROS.md). -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="gear_dynamics_tests_fast_discovery" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>10</count>
+            <period>
+              <sec>0</sec>
+              <nanosec>50000000</nanosec>
+            </period>
+          </initialAnnouncements>
+          <leaseAnnouncement>
+            <sec>1</sec>
+            <nanosec>0</nanosec>
+          </leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>

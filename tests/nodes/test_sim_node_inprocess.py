@@ -1,0 +1,90 @@
+"""sim_node pieces in this process: message packing, and the divergence guard (a poisoned stepper)."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def test_pack_and_decode_round_trip():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from gear_dynamics_ros.nodes import messages
+
+    rng = np.random.default_rng(0)
+    t, x, xd = np.arange(7) / 51200.0, rng.normal(size=(7, 15)), rng.normal(size=(7, 15))
+    msg = deserialize_message(serialize_message(messages.pack_samples(t, x, xd)), Float64MultiArray)
+    assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == [("samples", 7, 7 * 31), ("channels", 31, 31)]
+    for a, b in zip(messages.decode_batch(msg), (t, x, xd), strict=True):
+        np.testing.assert_array_equal(a, b)
+    tau = t * 33848.9
+    ev = messages.decode_poincare(messages.pack_poincare(t, tau, x, xd))
+    for a, b in zip(ev, (t, tau, x, xd), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="expected"):
+        messages.decode_batch(messages.pack_poincare(t, tau, x, xd))
+    empty = messages.decode_batch(messages.pack_samples(t[:0], x[:0], xd[:0]))
+    assert empty[1].shape == (0, 15)
+    names = messages.sample_columns(["a", "b"])
+    assert names == ["t", "a", "b", "xdot_a", "xdot_b"]
+
+
+@pytest.fixture
+def node(tmp_path, monkeypatch):
+    import rclpy
+    from rclpy.context import Context
+
+    from gear_dynamics_ros.nodes.sim_node import SimNode
+
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = Context()
+    rclpy.init(context=context, domain_id=random.randint(1, 200))
+    n = SimNode(context=context)
+    n.published = {"samples": [], "diagnostics": []}
+    n._samples_pub.publish = n.published["samples"].append
+    n._diag_pub.publish = n.published["diagnostics"].append
+    n._realtime = False  # one nominal batch per call, independent of the wall clock
+    yield n
+    n.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize("how", ["non-finite", "diverged"])
+def test_divergence_guard_restarts_and_reports(node, how):
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from gear_dynamics_ros.nodes.messages import decode_batch
+
+    stepper = node._stepper
+    real_advance = stepper.advance
+
+    def poisoned(n):
+        block = real_advance(n)
+        if how == "non-finite":
+            block.x[100:, 3] = np.nan
+        else:
+            block.diverged = True
+        return block
+
+    stepper.advance = poisoned
+    node._on_batch()
+    del stepper.advance
+    node._on_batch()
+    node._publish_diagnostics()
+
+    kept = 100 if how == "non-finite" else 512
+    t1, x1, _ = decode_batch(node.published["samples"][0])
+    t2, x2, _ = decode_batch(node.published["samples"][1])
+    assert len(t1) == kept and len(t2) == 512 and np.isfinite(x1).all() and np.isfinite(x2).all()
+    assert t2[0] == pytest.approx(t1[0] + 512 / 51200.0, rel=1e-12)  # time kept running through the restart
+    assert stepper.stats.restarts == 1 and node._restarts == 1
+    status = node.published["diagnostics"][-1].status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == DiagnosticStatus.ERROR and "diverged" in status.message
+    assert values["restarts"] == "1" and "restarted" in values["last_divergence"]
