@@ -29,10 +29,10 @@ MATCH_TIMEOUT_S = 30.0
 class SimProcess:
     """sim_node started with ``python -m`` and the paper preset, stdout/stderr to files."""
 
-    def __init__(self, env: dict[str, str], logs: Path, args: list[str]):
+    def __init__(self, env: dict[str, str], logs: Path, args: list[str], command: list[str] | None = None):
         self.stdout_path, self.stderr_path = logs / "sim_node.stdout", logs / "sim_node.stderr"
-        cmd = [sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node",
-               "--ros-args", "--params-file", "config/paper.yaml", *args]
+        cmd = (command or [sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node"]) + [
+            "--ros-args", "--params-file", "config/paper.yaml", *args]
         with open(self.stdout_path, "wb") as out, open(self.stderr_path, "wb") as err:
             self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=err)
 
@@ -184,11 +184,12 @@ def launch(ros_env):
     """launch(*ros_args, clock=False) -> (SimProcess, Probe); both are cleaned up after the test."""
     started: list[Any] = []
 
-    def start(*args: str, clock: bool = False) -> tuple[SimProcess, Probe]:
+    def start(*args: str, clock: bool = False, command: list[str] | None = None,
+              env: dict[str, str] | None = None) -> tuple[SimProcess, Probe]:
         probe = Probe(ros_env["domain"])
         started.append(probe)
         probe.subscribe(clock=clock)
-        sim = SimProcess(ros_env["env"], ros_env["logs"], list(args))
+        sim = SimProcess(env or ros_env["env"], ros_env["logs"], list(args), command)
         started.append(sim)
         return sim, probe
 

@@ -1,0 +1,25 @@
+"""Start sim_node and analysis_node with one parameter file.
+
+    ros2 launch gear_dynamics_ros gear_dynamics.launch.py [params_file:=/path/to.yaml] [record:=true]
+
+Needs a full ROS 2 install (launch and launch_ros are not on PyPI).
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def generate_launch_description():
+    default_params = os.path.join(get_package_share_directory("gear_dynamics_ros"), "config", "paper.yaml")
+    params_file = LaunchConfiguration("params_file")
+    return LaunchDescription([
+        DeclareLaunchArgument("params_file", default_value=default_params,
+                              description="ROS 2 parameter file with sim_node and analysis_node blocks"),
+        Node(package="gear_dynamics_ros", executable="sim_node", name="sim_node", output="screen",
+             parameters=[params_file]),
+    ])
