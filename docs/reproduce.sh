@@ -32,6 +32,7 @@ $GD bifurcate --param backlash --start 0.05 --stop 3.0 --num 201 --set omega_m=0
 # Fig. 12: Poincare maps for omega_m in [1.45, 1.55] at xi = 0.07
 for om in 1.45 1.47 1.49 1.51 1.53 1.55; do
   $GD figure --set xi=0.07 --set omega_m=$om --periods 400 --out $F/fig12_omega_$om.png
+  $GD classify --set xi=0.07 --set omega_m=$om --points 200 > $D/classify_fig12_omega_$om.json
 done
 
 # The paper's unknowns: the xi sweep of Fig. 3 under other readings

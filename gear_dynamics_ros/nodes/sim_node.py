@@ -525,6 +525,10 @@ class SimNode(Node):
             "last_refused_input": self._last_refused,
             "restarts": str(self._restarts),
             "last_divergence": self._last_divergence,
+            # sample k is due at monotonic time origin + (k - origin_sample) / rate (CLOCK_MONOTONIC is
+            # machine-wide, so a consumer on this machine can measure its end-to-end latency)
+            "schedule_origin_monotonic_s": repr(self._t0) if self._t0 is not None else "n/a",
+            "schedule_origin_sample": str(self._index0),
         }
         status = DiagnosticStatus(
             level=level, name=f"{self.get_name()}: simulation", message=message,

@@ -1,0 +1,106 @@
+"""Live sim_node at 51.2 kHz with one subscriber in another process.
+
+Measures, in one run: the achieved real-time factor (simulated seconds received per
+wall second), the node's CPU share of one core (from /proc), the share of wall time
+it spends integrating and publishing (its compute_share, so headroom = 1 / share),
+and the end-to-end latency from a sample's due time to its receipt here.
+
+Run: .venv/bin/python bench/bench_sim_node.py [--seconds 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+PROFILE = ROOT / "tests" / "nodes" / "fastdds_fast_discovery.xml"
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    args = parser.parse_args()
+    domain = random.randint(100, 200)
+    os.environ.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                       "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE), "ROS_LOG_DIR": "/tmp/gear_dynamics_bench_log"})
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+
+    from gear_dynamics_ros.nodes import messages
+
+    proc = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node", "--ros-args",
+                             "--params-file", str(ROOT / "config" / "paper.yaml")], env=dict(os.environ))
+    rclpy.init()
+    node = rclpy.create_node("bench_subscriber")
+    received: list[tuple[float, float, int]] = []  # (receipt monotonic, t of last sample, samples)
+    diag: dict[str, str] = {}
+
+    def on_samples(msg):
+        t, _, _ = messages.decode_batch(msg)
+        received.append((time.monotonic(), float(t[-1]), len(t)))
+
+    def on_diag(msg):
+        for s in msg.status:
+            if s.name.startswith("sim_node"):
+                diag.update({kv.key: kv.value for kv in s.values})
+
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(Float64MultiArray, "/mesh_displacement", on_samples, qos)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    try:
+        deadline = time.monotonic() + 60
+        while not received and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        warm_end = time.monotonic() + 2.0  # let discovery and the first batches settle
+        while time.monotonic() < warm_end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        received.clear()
+        cpu0, wall0 = cpu_seconds(proc.pid), time.monotonic()
+        shares = []
+        while time.monotonic() < wall0 + args.seconds:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if "compute_share" in diag:
+                shares.append(float(diag.pop("compute_share")))
+        wall = time.monotonic() - wall0
+        cpu = cpu_seconds(proc.pid) - cpu0
+        origin = float(diag.get("schedule_origin_monotonic_s", "nan"))
+        origin_sample = int(diag.get("schedule_origin_sample", "0"))
+        rate = 51200.0
+        sim_span = sum(n for _, _, n in received) / rate
+        lat = np.array([r - (origin + (round(t * rate) - origin_sample) / rate) for r, t, _ in received])
+        print(f"# sim_node live at 51.2 kHz, one subscriber in another process, {wall:.1f} s")
+        print("| figure | value |")
+        print("|---|---|")
+        print(f"| achieved real-time factor (simulated s received / wall s) | {sim_span / wall:.3f} |")
+        print(f"| node CPU share of one core (/proc) | {cpu / wall:.2f} |")
+        share = float(np.median(shares)) if shares else float("nan")
+        print(f"| node compute share (integrating and publishing) | {share:.2f} |")
+        print(f"| real-time headroom (1 / compute share) | {1 / share:.1f}x |")
+        print(f"| batches received | {len(received)} |")
+        print(f"| end-to-end latency, last sample of a batch: median / p99 / max (ms) | "
+              f"{1e3 * np.median(lat):.1f} / {1e3 * np.percentile(lat, 99):.1f} / {1e3 * lat.max():.1f} |")
+        print(f"| dropped samples, late batches (node) | {diag.get('dropped_samples')}, {diag.get('late_batches')} |")
+    finally:
+        proc.send_signal(2)
+        proc.wait(timeout=20)
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()
