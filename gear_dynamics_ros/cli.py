@@ -318,6 +318,12 @@ def cmd_regime_map(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_live(args: argparse.Namespace) -> int:
+    from .nodes.live import run_live
+
+    return run_live(args.config, args.seconds, args.record_dir, args.set)
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", action="append", metavar="FILE",
                    help="ROS 2 parameter file (repeatable; later files override earlier). Default: the paper preset")
@@ -384,6 +390,13 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--out", required=True, help="image (.png, .pdf, .svg)")
     fig.add_argument("--title")
     fig.set_defaults(func=cmd_figure)
+
+    live = sub.add_parser("live", help="run sim_node and analysis_node for a while, record to MCAP, summarise")
+    live.add_argument("--config", help="ROS 2 parameter file for both nodes (default: the paper preset)")
+    live.add_argument("--seconds", type=float, default=5.0, help="wall-clock seconds to run")
+    live.add_argument("--record-dir", default="recordings", help="where the MCAP files go")
+    live.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a sim_node parameter")
+    live.set_defaults(func=cmd_live)
 
     cls = sub.add_parser("classify", help="print the motion class as one JSON object")
     _common(cls)

@@ -1,0 +1,122 @@
+"""``gear-dynamics live``: sim_node and analysis_node for a bounded run, recorded to MCAP, then summarised.
+
+The main job of the README. Both nodes run as separate processes on one
+ROS_DOMAIN_ID (the caller's, or a random one with localhost-only discovery so a
+demonstration never talks to other machines); after the run both get SIGINT,
+which finalises the recording, and the newest MCAP file is read back and summarised.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..model.parameters import ParameterError, default_preset_path
+
+
+def _start(module: str, params_file: Path, extra: list[str], env: dict[str, str], log: Path) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", f"gear_dynamics_ros.nodes.{module}", "--ros-args", "--params-file",
+           str(params_file), *extra]
+    out = open(log, "wb")  # noqa: SIM115 - closed when the process is reaped
+    return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
+
+
+def summarise_recording(path: Path) -> dict:
+    """Message counts, the sample stream's span and gaps, and the last motion verdict of a recording."""
+    from ..recording.reader import read_messages
+    from . import messages
+
+    counts: dict[str, int] = {}
+    t_first = t_last = None
+    samples = 0
+    gaps = 0
+    rate = None
+    motion = None
+    peaks = None
+    for topic, _type, _log, _pub, msg in read_messages(path):
+        counts[topic] = counts.get(topic, 0) + 1
+        if topic.endswith("mesh_displacement/description") and rate is None:
+            rate = messages.decode_description(msg)["sample_rate_hz"]
+        elif topic.endswith("/mesh_displacement"):
+            t, _, _ = messages.decode_batch(msg)
+            if len(t):
+                if t_last is not None and rate and abs(t[0] - t_last - 1.0 / rate) > 0.5 / rate:
+                    gaps += 1
+                t_first = t[0] if t_first is None else t_first
+                t_last = t[-1]
+                samples += len(t)
+        elif topic.endswith("/motion"):
+            motion = json.loads(msg.data)
+        elif topic.endswith("/spectrum"):
+            peaks = msg
+    summary = {
+        "file": str(path),
+        "size_mb": round(path.stat().st_size / 1e6, 3),
+        "messages": counts,
+        "samples": samples,
+        "simulated_span_s": None if t_first is None else round(t_last - t_first + (1.0 / rate if rate else 0), 6),
+        "sample_gaps": gaps,
+        "motion": motion,
+    }
+    if peaks is not None:
+        rows, cols = peaks.layout.dim[0].size, peaks.layout.dim[1].size
+        table = np.frombuffer(peaks.data, dtype=np.float64).reshape(rows, cols)
+        summary["spectrum_peak_hz"] = float(table[np.argmax(table[:, 1]), 0])
+    return summary
+
+
+def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str]) -> int:
+    if not seconds > 0:
+        raise ParameterError(f"--seconds = {seconds!r}: allowed: > 0")
+    params = Path(params_file) if params_file else default_preset_path("paper")
+    if not params.is_file():
+        raise ParameterError(f"--config {str(params)!r}: no such file")
+    record = Path(record_dir).resolve()
+    record.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    if "ROS_DOMAIN_ID" not in env:
+        env["ROS_DOMAIN_ID"] = str(random.randint(1, 200))
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("ROS_LOG_DIR", str(record / "ros_log"))
+    extra = [a for kv in sets for a in ("-p", kv.replace("=", ":=", 1))]
+    before = set(record.glob("*.mcap"))
+    logs = record / "ros_log"
+    logs.mkdir(exist_ok=True)
+    print(f"gear-dynamics live: sim_node + analysis_node for {seconds:g} s on ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, "
+          f"parameters {params}, recording to {record}", flush=True)
+    analysis = _start("analysis_node", params, ["-p", f"record_dir:={record}", "-p", "record:=true"], env,
+                      logs / "analysis_node.log")
+    sim = _start("sim_node", params, extra, env, logs / "sim_node.log")
+    procs = {"sim_node": sim, "analysis_node": analysis}
+    try:
+        deadline = time.monotonic() + seconds + 5.0  # start-up: the 800-period transient and discovery
+        while time.monotonic() < deadline:
+            dead = [n for n, p in procs.items() if p.poll() is not None]
+            if dead:
+                raise RuntimeError(f"{', '.join(dead)} exited early; see {logs}")
+            time.sleep(0.1)
+    finally:
+        for name in ("sim_node", "analysis_node"):  # stop the source first, then let the recorder finish
+            p = procs[name]
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+    codes = {n: p.returncode for n, p in procs.items()}
+    new = sorted(set(record.glob("*.mcap")) - before, key=lambda p: p.stat().st_mtime)
+    if not new:
+        print(f"gear-dynamics live: no recording was written (exit codes {codes}); logs in {logs}", file=sys.stderr)
+        return 1
+    summary = {"exit_codes": codes, "recordings": [summarise_recording(p) for p in new]}
+    print(json.dumps(summary, indent=2))
+    return 0 if all(c == 0 for c in codes.values()) else 1
