@@ -22,9 +22,7 @@ from gear_dynamics_ros.model.parameters import (
     validate,
 )
 
-REPO = Path(__file__).resolve().parents[2]
-PAPER = REPO / "config" / "paper.yaml"
-PHYSICAL = REPO / "config" / "physical.yaml"
+from ..conftest import PAPER, PHYSICAL
 
 # ---- Table 1 (MODEL.md section 6), stage 1, by hand --------------------------
 I_S1, I_P1, I_C1 = 6.355e-4, 0.005, 0.053

@@ -7,7 +7,6 @@ here independently of the code under test.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,9 +22,7 @@ from gear_dynamics_ros.model.train import (
     stage_frequency_ratios,
 )
 
-REPO = Path(__file__).resolve().parents[2]
-PAPER = REPO / "config" / "paper.yaml"
-PHYSICAL = REPO / "config" / "physical.yaml"
+from ..conftest import PAPER, PHYSICAL
 
 PAPER_CHANNELS = (
     "x_s1p1 x_s1p2 x_s1p3 x_r1p1 x_r1p2 x_r1p3 x_s2p1 x_s2p2 x_s2p3 x_s2p4 x_r2p1 x_r2p2 x_r2p3 x_r2p4 x_c1s2".split()
