@@ -243,12 +243,15 @@ def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se):
 def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c, s, mode, act, off, method, b,
             mesh, mesh_stage, omega, minv, acc0, body_offset, planets, mesh_offset, shaft,
             ex, w, wx, cm, sm, ce, se,
-            counters, max_splits, out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, divergence_limit):
+            counters, max_splits, out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, divergence_limit,
+            turns, out_phase, out_turns):
     """Advance by n_samples output samples; returns (samples done, events, status).
 
     Sample k of the run lies at tau = k * dtau_sample exactly (sample_index[0]
     is k of the last sample written). Poincare events, where the stage-1 phase
     reaches 2 pi k, are stepped to exactly; the phase is then set to 0 exactly.
+    ``turns`` counts the whole mesh cycles of each stage; each sample reports
+    the stage phases and turns.
     Each sample interval is crossed in sub_steps nominal steps; a step is cut at
     a Poincare event and at every located contact change. (One function, not
     several: numba calls with dozens of array arguments cost reference counting.)
@@ -342,6 +345,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             # ----
             if is_event:
                 phase[0] = 0.0  # exactly 2 pi k
+                turns[0] += 1
                 c[0] = 1.0
                 s[0] = 0.0
                 excitation(c, s, omega, mesh_stage, mesh, ex, START)
@@ -358,11 +362,16 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
         # resynchronise the rotated cos/sin with the integrated phases
         for n in range(nst):
             if phase[n] >= TWO_PI:
-                phase[n] -= TWO_PI * math.floor(phase[n] / TWO_PI)
+                whole = math.floor(phase[n] / TWO_PI)
+                phase[n] -= TWO_PI * whole
+                turns[n] += int(whole)
             c[n] = math.cos(phase[n])
             s[n] = math.sin(phase[n])
         excitation(c, s, omega, mesh_stage, mesh, ex, START)
         out_tau[k] = st[0]
+        for n in range(nst):  # mesh phase = 2 pi turns + phase: which tooth is in mesh, where the carrier is
+            out_phase[k, n] = phase[n]
+            out_turns[k, n] = turns[n]
         mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, out_x[k], out_xd[k])
         for l in range(out_x.shape[1]):
             if not (abs(out_x[k, l]) <= divergence_limit and abs(out_xd[k, l]) <= divergence_limit):

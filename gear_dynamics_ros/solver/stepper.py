@@ -35,6 +35,9 @@ class SampleBlock:
     poincare_x: np.ndarray  # (events, coordinates)
     poincare_xdot: np.ndarray  # (events, coordinates)
     diverged: bool = False
+    #: stage mesh phases at each sample: total mesh phase = 2 pi turns + phase (rad)
+    phase: np.ndarray | None = None  # (n, stages), in [0, 2 pi)
+    turns: np.ndarray | None = None  # (n, stages), whole mesh cycles since the start
 
     def __len__(self) -> int:
         return len(self.tau)
@@ -112,6 +115,7 @@ class MeshStepper:
         tr, p = self.train, self.params
         nst = p.num_stages
         self.phase = np.zeros(nst)
+        self.turns = np.zeros(nst, dtype=np.int64)
         self._c = np.ones(nst)
         self._s = np.zeros(nst)
         self.tau = np.zeros(1)
@@ -145,7 +149,7 @@ class MeshStepper:
         """A copy of the full state (for continuation and restarts)."""
         return {
             "u": self.u.copy(), "v": self.v.copy(), "phase": self.phase.copy(), "tau": self.tau.copy(),
-            "sample_index": self.sample_index.copy(), "mode": self.mode.copy(),
+            "sample_index": self.sample_index.copy(), "mode": self.mode.copy(), "turns": self.turns.copy(),
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -153,6 +157,8 @@ class MeshStepper:
         self.phase = state["phase"].copy()
         self._c, self._s = np.cos(self.phase), np.sin(self.phase)
         self.tau, self.sample_index = state["tau"].copy(), state["sample_index"].copy()
+        if "turns" in state:
+            self.turns = state["turns"].copy()
         self._set_modes_from_state()
 
     # ------------------------------------------------------------------ operating point
@@ -229,6 +235,8 @@ class MeshStepper:
         ev_tau = np.empty(max_ev)
         ev_x = np.empty((max_ev, nc))
         ev_xd = np.empty((max_ev, nc))
+        out_phase = np.empty((n_samples, self.params.num_stages))
+        out_turns = np.empty((n_samples, self.params.num_stages), dtype=np.int64)
         w = self._work
         done, n_ev, status = kernel.advance(
             n_samples, self.sub_steps, self.dtau_sample, self.sample_index, self.tau, self.u, self.v,
@@ -237,12 +245,14 @@ class MeshStepper:
             self._body_offset, self._planets, self._mesh_offset, self._shaft,
             w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], self._counters, MAX_SPLITS_PER_STEP,
             out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
+            self.turns, out_phase, out_turns,
         )
         self._sync_stats()
         # No per-call clean-up of the rigid velocity: A^T f has no rigid component, so
         # only round-off can put one there, and touching the state here would make
         # the result depend on how a run is split into calls.
-        block = SampleBlock(out_tau[:done], out_x[:done], out_xd[:done], ev_tau[:n_ev], ev_x[:n_ev], ev_xd[:n_ev])
+        block = SampleBlock(out_tau[:done], out_x[:done], out_xd[:done], ev_tau[:n_ev], ev_x[:n_ev], ev_xd[:n_ev],
+                            phase=out_phase[:done], turns=out_turns[:done])
         block.diverged = status == kernel.STATUS_DIVERGED
         if status == kernel.STATUS_EVENT_OVERFLOW:  # cannot happen with max_ev above; fail loudly if it does
             raise RuntimeError("Poincare event buffer overflow")

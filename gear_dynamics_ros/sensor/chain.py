@@ -1,0 +1,80 @@
+"""From stepper samples to what instruments on a real gearbox would give.
+
+``SensorChain.process(block)`` returns mesh forces (N), mesh displacements (m),
+one accelerometer signal per stage (m/s^2), the input shaft angle and its
+once-per-revolution pulse times, for one SampleBlock; state (filters, noise,
+the running indicator window) carries over between blocks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..model.train import RING_PLANET
+from ..solver.stepper import MeshStepper, SampleBlock
+from .accelerometer import AccelerometerSpec, VirtualAccelerometer
+from .indicators import condition_indicators
+from .physical import PhysicalScales, carrier_angle, displacements_m, input_shaft_angle, mesh_forces, once_per_revolution
+
+
+@dataclass
+class SensorOutput:
+    t: np.ndarray  # (n,) s
+    force: np.ndarray  # (n, coordinates) N
+    displacement: np.ndarray  # (n, coordinates) m
+    acceleration: np.ndarray  # (n, stages) m/s^2
+    shaft_angle: np.ndarray  # (n,) rad, wrapped to [0, 2 pi)
+    pulses: np.ndarray  # (p,) s, once-per-revolution times of the input shaft
+
+
+class SensorChain:
+    def __init__(self, stepper: MeshStepper, spec: AccelerometerSpec, angles: list[float] | None = None,
+                 indicator_window_s: float = 1.0):
+        self.stepper = stepper
+        train = stepper.train
+        self.scales = PhysicalScales.of(train)
+        stages = train.params.num_stages
+        angles = angles if angles is not None else [spec.angle] * stages
+        if len(angles) != stages:
+            raise ValueError(f"accelerometer angles: {len(angles)} given, allowed: one per stage ({stages})")
+        self.accelerometers = [
+            VirtualAccelerometer(replace(spec, stage=n, angle=float(angles[n]), seed=spec.seed + n),
+                                 train.params.planets[n], stepper.sample_rate)
+            for n in range(stages)
+        ]
+        self.ring_columns = [np.flatnonzero((train.kind == RING_PLANET) & (train.stage == n)) for n in range(stages)]
+        self._last_angle: float | None = None
+        self._last_t: float | None = None
+        self._window = deque(maxlen=max(16, int(indicator_window_s * stepper.sample_rate)))
+
+    def process(self, block: SampleBlock) -> SensorOutput:
+        st = self.stepper
+        t = st.seconds(block.tau)
+        force = mesh_forces(self.scales, block.x, block.xdot, block.phase, st.backlash, st.train.damping(st.xi))
+        acc = np.column_stack([
+            a.process(force[:, cols], carrier_angle(st.train, n, block.phase, block.turns))
+            for n, (a, cols) in enumerate(zip(self.accelerometers, self.ring_columns))
+        ]) if len(t) else np.empty((0, len(self.accelerometers)))
+        angle = input_shaft_angle(st.train, block.phase, block.turns)
+        if self._last_angle is not None and len(t):  # a pulse may fall between two blocks
+            pulses = once_per_revolution(np.concatenate([[self._last_t], t]), np.concatenate([[self._last_angle],
+                                                                                             angle]))
+        else:
+            pulses = once_per_revolution(t, angle)
+        if len(t):
+            self._last_angle, self._last_t = float(angle[-1]), float(t[-1])
+            self._window.extend(acc[:, 0])  # the indicators watch the stage-1 sensor
+        return SensorOutput(t, force, displacements_m(self.scales, block.x), acc, np.mod(angle, 2 * math.pi), pulses)
+
+    def indicators(self) -> dict[str, float] | None:
+        """Condition indicators of the stage-1 accelerometer over the last window (None until it has data)."""
+        if len(self._window) < 1024:
+            return None
+        st = self.stepper
+        mesh_hz = st.omega_m * st.train.w_d / (2 * math.pi)
+        carrier_hz = mesh_hz / st.train.params.ring_teeth[0]
+        return condition_indicators(np.asarray(self._window), st.sample_rate, mesh_hz, carrier_hz)

@@ -1,0 +1,81 @@
+"""Physical outputs of the model: mesh forces (N) and displacements (m), the input shaft's angle.
+
+The stepper's samples are dimensionless (MODEL.md section 5); this module turns
+them into what instruments measure. No ROS here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.train import SHAFT, GearTrain
+
+
+@dataclass(frozen=True)
+class PhysicalScales:
+    """Per-coordinate constants that turn (xbar, xbar', phase) into SI."""
+
+    b_c: float  # m
+    w_d: float  # rad/s
+    k_mean: np.ndarray  # N/m
+    k_amp: np.ndarray  # N/m
+    stiffness_phase: np.ndarray  # rad
+    stage: np.ndarray
+    is_shaft: np.ndarray
+
+    @classmethod
+    def of(cls, train: GearTrain) -> "PhysicalScales":
+        return cls(train.nominal_clearance, train.w_d, train.mean_stiffness, train.stiffness_amplitude,
+                   train.stiffness_phase, train.stage, train.kind == SHAFT)
+
+
+def backlash_function(x: np.ndarray, b: float) -> np.ndarray:
+    """g(x) of MODEL.md Eq. 7, vectorised."""
+    return np.where(x > b, x - b, np.where(x < -b, x + b, 0.0))
+
+
+def mesh_forces(scales: PhysicalScales, x: np.ndarray, xdot: np.ndarray, phase: np.ndarray, backlash: float,
+                damping: np.ndarray) -> np.ndarray:
+    """Dynamic force of every coordinate (N), samples x coordinates.
+
+    f = k(t) b_c g(xbar) + c w_d b_c xbar' on meshes (k(t) from the mesh phase),
+    K b_c xbar + c w_d b_c xbar' on shafts. ``damping``: c per coordinate, N s/m.
+    """
+    stage_phase = phase[:, scales.stage]  # (n, coordinates)
+    k = scales.k_mean + scales.k_amp * np.cos(stage_phase + scales.stiffness_phase)
+    g = np.where(scales.is_shaft, x, backlash_function(x, backlash))
+    return scales.b_c * (k * g + damping * scales.w_d * xdot)
+
+
+def displacements_m(scales: PhysicalScales, x: np.ndarray) -> np.ndarray:
+    """Mesh displacements in metres."""
+    return x * scales.b_c
+
+
+def carrier_angle(train: GearTrain, stage: int, phase: np.ndarray, turns: np.ndarray) -> np.ndarray:
+    """Carrier angle of a stage (rad, wrapped to [0, 2 pi)): w_m = w_c Z_r with the ring fixed.
+
+    The whole mesh cycles are reduced modulo Z_r first, so the angle keeps full
+    precision however long the run.
+    """
+    z_r = train.params.ring_teeth[stage]
+    cycles = np.mod(turns[:, stage], z_r)
+    return (2.0 * math.pi * cycles + phase[:, stage]) / z_r
+
+
+def input_shaft_angle(train: GearTrain, phase: np.ndarray, turns: np.ndarray) -> np.ndarray:
+    """Angle of sun 1 (rad, unwrapped from the start of the run; its rigid rotation)."""
+    z_s, z_r = train.params.sun_teeth[0], train.params.ring_teeth[0]
+    return (2.0 * math.pi * turns[:, 0] + phase[:, 0]) * (z_s + z_r) / (z_s * z_r)
+
+
+def once_per_revolution(t: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Times (s) at which the unwrapped shaft angle crosses 2 pi k, linearly interpolated between samples."""
+    rev = np.floor(angle / (2.0 * math.pi))
+    idx = np.flatnonzero(np.diff(rev) > 0)
+    target = (rev[idx + 1]) * 2.0 * math.pi
+    frac = (target - angle[idx]) / (angle[idx + 1] - angle[idx])
+    return t[idx] + frac * (t[idx + 1] - t[idx])
