@@ -54,9 +54,41 @@ sim_node:
     initial_x: [0.0, 0.0, 0.0, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     initial_xdot: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
+    # ---- faults (condition monitoring; none by default) ----
+    fault_gear: "none"                       # localised tooth fault on: "none", "sun", "planet" or "ring"
+    fault_stage: 1                           # stage of the faulty gear, 1-based
+    fault_planet: 1                          # planet number for a planet fault, 1-based
+    fault_tooth: 0                           # faulty tooth, 0-based
+    fault_severity: 0.0                      # stiffness reduction at the peak of the tooth's engagement, 0 to 0.95
+    fault_error: 0.5                         # extra transmission error at severity 1, dimensionless (x b_c)
+    wear_stage: 1                            # stage with distributed wear, 1-based
+    wear_level: 0.0                          # distributed wear: relative growth of the error amplitude, dimensionless
+
     # ---- numerics ----
     sample_rate: 51200.0                     # output samples per second of simulated time, Hz
     max_step: 0.25                           # largest RK4 step, dimensionless tau (3 steps per sample at 51.2 kHz)
     contact_method: "locate"                 # backlash contact changes: "locate" (step cut at each located
                                              # crossing, 4th order) or "plain" (RK4 on g(x), 2nd order)
     transient_periods: 800                   # stage-1 mesh periods integrated before recording
+
+# analysis_node: rolling spectra, motion classification and MCAP recording of sim_node's stream.
+analysis_node:
+  ros__parameters:
+    # ---- rolling spectra (Welch, Hann window, constant detrend) ----
+    spectrum_channels: ["x_r1p1"]    # channels analysed (names as in mesh_displacement/description), 1 to 16
+    welch_length: 8192               # samples per Welch segment: bins of sample_rate / 8192 = 6.25 Hz at 51.2 kHz
+    welch_overlap: 0.5               # overlap of consecutive segments, fraction of a segment, in [0, 0.95]
+    spectrum_window_s: 1.0           # rolling window, s of simulated time (at least welch_length samples)
+    spectrum_rate: 2.0               # spectra published per s of wall clock, Hz
+    spectrum_peaks: 5                # dominant peaks per channel reported on /diagnostics
+    # ---- motion classification (Poincare section: stage-1 mesh phase 2 pi k) ----
+    classify_window: 256             # Poincare events classified, 100 to 4096 (periods up to 32 detected)
+    classify_channel: "x_r1p1"       # channel whose section is classified
+    classify_rate: 1.0               # verdicts per s of wall clock, Hz
+    settle_s: 0.05                   # s of simulated time discarded after an operating-point change
+    # ---- MCAP recording of the topics, the inputs and /diagnostics ----
+    record: true                     # false: no recording (changeable at runtime)
+    record_dir: "./recordings"       # directory of the .mcap files (created if missing)
+    record_split_size_mb: 0.0        # new file after this many MB (10^6 bytes); 0 = no split
+    record_split_duration_s: 0.0     # new file after this many s; 0 = no split
+    record_compression: "zstd"       # chunk compression: "zstd" or "none"

@@ -103,6 +103,18 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     # initial state
     _spec("initial_x", "float[]", "dimensionless", "xbar(0), channel order", low=-1e6, high=1e6, length="coordinates"),
     _spec("initial_xdot", "float[]", "dimensionless", "dxbar/dtau at 0, channel order", low=-1e6, high=1e6, length="coordinates"),
+    # faults (a localised tooth fault and distributed wear; none by default)
+    _spec("fault_gear", "str", "", "gear with a localised tooth fault", choices=("none", "sun", "planet", "ring")),
+    _spec("fault_stage", "int", "", "stage of the faulty gear, 1-based", low=1, high=100),
+    _spec("fault_planet", "int", "", "planet number for a planet fault, 1-based", low=1, high=12),
+    _spec("fault_tooth", "int", "", "faulty tooth, 0-based", low=0, high=5000),
+    _spec("fault_severity", "float", "dimensionless",
+          "mesh stiffness reduction at the peak of the faulty tooth's engagement", low=0.0, high=0.95),
+    _spec("fault_error", "float", "dimensionless", "extra transmission error at full severity, as a multiple of b_c",
+          low=0.0, high=100.0),
+    _spec("wear_stage", "int", "", "stage with distributed wear, 1-based", low=1, high=100),
+    _spec("wear_level", "float", "dimensionless", "distributed wear: relative growth of the error amplitude",
+          low=0.0, high=10.0),
     # numerics
     _spec("sample_rate", "float", "Hz", "output samples per second of simulated time", low=1.0, high=1e7),
     _spec("max_step", "float", "dimensionless", "largest integrator step in tau", positive=True, high=1.0),
@@ -152,6 +164,14 @@ class GearTrainParameters:
     planet_phasing: str
     gamma_sr: tuple[float, ...]
     stiffness_phase_offset: float
+    fault_gear: str
+    fault_stage: int
+    fault_planet: int
+    fault_tooth: int
+    fault_severity: float
+    fault_error: float
+    wear_stage: int
+    wear_level: float
     initial_x: tuple[float, ...]
     initial_xdot: tuple[float, ...]
     sample_rate: float
@@ -272,6 +292,18 @@ def validate(values: Mapping[str, Any]) -> GearTrainParameters:
                 f"allowed: exactly {expected[spec.length]} (one per {spec.length[:-1]}; "
                 f"{stages} stage(s) with planets {list(checked['planets'])})"
             )
+
+    if checked["fault_stage"] > stages or checked["wear_stage"] > stages:
+        bad = "fault_stage" if checked["fault_stage"] > stages else "wear_stage"
+        raise ParameterError(f"{bad} = {checked[bad]}: allowed: 1 to {stages} (the train has {stages} stage(s))")
+    n = checked["fault_stage"] - 1
+    if checked["fault_gear"] == "planet" and checked["fault_planet"] > checked["planets"][n]:
+        raise ParameterError(f"fault_planet = {checked['fault_planet']}: allowed: 1 to {checked['planets'][n]} "
+                             f"(stage {n + 1} has {checked['planets'][n]} planets)")
+    teeth = {"sun": "sun_teeth", "planet": "planet_teeth", "ring": "ring_teeth"}.get(checked["fault_gear"])
+    if teeth and checked["fault_tooth"] >= checked[teeth][n]:
+        raise ParameterError(f"fault_tooth = {checked['fault_tooth']}: allowed: 0 to {checked[teeth][n] - 1} "
+                             f"({checked['fault_gear']} of stage {n + 1} has {checked[teeth][n]} teeth)")
 
     if input_speed is not None:
         speed = _check_scalar(ParameterSpec("input_speed", "float", "rad/s", "", positive=True, high=1e5), input_speed)

@@ -39,6 +39,10 @@ E, ED, KAP = 0, 1, 2
 # mesh table columns: kappa_m, Re/Im of kappa_a e^{i phi_k}, Re/Im of Ebar e^{i phi_e}, zeta
 KM, KRE, KIM, PRE, PIM, ZETA = range(6)
 
+# fault table columns: tooth period (0: no fault on this mesh), residue of the faulty tooth, stiffness
+# reduction at the pulse peak, extra transmission error at the pulse peak, the mesh's own phase offset
+F_PERIOD, F_RESIDUE, F_STIFFNESS, F_ERROR, F_PHASE = range(5)
+
 # counter slots
 C_STEPS, C_TRIALS, C_CROSSINGS, C_GRAZES = range(4)
 STATUS_OK, STATUS_DIVERGED, STATUS_EVENT_OVERFLOW = 0, 1, 2
@@ -62,6 +66,32 @@ def excitation(c, s, omega, mesh_stage, mesh, ex, point):
         ex[point, E, l] = mesh[l, PRE] * sn + mesh[l, PIM] * cn
         ex[point, ED, l] = omega[n] * (mesh[l, PRE] * cn - mesh[l, PIM] * sn)
         ex[point, KAP, l] = mesh[l, KM] + mesh[l, KRE] * cn - mesh[l, KIM] * sn
+
+
+@_inline
+def apply_faults(ex, point, dt, phase, turns, omega, mesh_stage, fault):
+    """Local tooth faults on top of ex[point]: while the faulty tooth is in a mesh, that mesh's stiffness
+    drops and its transmission error grows by a sin^2 pulse over the tooth's mesh cycle.
+
+    The mesh cycle count of mesh l is floor(turns + (phase + omega dt + phi_l) / 2 pi); the faulty tooth
+    is in mesh when that count is congruent to the residue modulo the tooth period. The pulse is zero,
+    with zero slope, at both ends of the cycle, so the excitation stays smooth.
+    """
+    for l in range(fault.shape[0]):
+        period = fault[l, F_PERIOD]
+        if period == 0.0:
+            continue
+        n = mesh_stage[l]
+        total = turns[n] + (phase[n] + omega[n] * dt + fault[l, F_PHASE]) / TWO_PI
+        k = math.floor(total)
+        if (k - fault[l, F_RESIDUE]) % period != 0.0:
+            continue
+        frac = total - k
+        sn = math.sin(math.pi * frac)
+        pulse = sn * sn
+        ex[point, KAP, l] *= 1.0 - fault[l, F_STIFFNESS] * pulse
+        ex[point, E, l] += fault[l, F_ERROR] * pulse
+        ex[point, ED, l] += fault[l, F_ERROR] * 0.5 * omega[n] * math.sin(TWO_PI * frac)
 
 
 @_inline
@@ -219,7 +249,7 @@ def _region(x, b):
 
 
 @_inline
-def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se):
+def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault, faulty):
     """Phase cos/sin at the middle and end of a step of size h, and ex there.
 
     rot[0], rot[1] hold cos, sin of omega h_nom / 2 (the nominal step's rotation).
@@ -237,6 +267,9 @@ def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se):
         se[n] = sm[n] * rc + cm[n] * rs
     excitation(cm, sm, omega, mesh_stage, mesh, ex, MID)
     excitation(ce, se, omega, mesh_stage, mesh, ex, END)
+    if faulty:
+        apply_faults(ex, MID, 0.5 * h, phase, turns, omega, mesh_stage, fault)
+        apply_faults(ex, END, h, phase, turns, omega, mesh_stage, fault)
 
 
 @_jit
@@ -244,7 +277,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             mesh, mesh_stage, omega, minv, acc0, body_offset, planets, mesh_offset, shaft,
             ex, w, wx, cm, sm, ce, se,
             counters, max_splits, out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, divergence_limit,
-            turns, out_phase, out_turns):
+            turns, out_phase, out_turns, fault):
     """Advance by n_samples output samples; returns (samples done, events, status).
 
     Sample k of the run lies at tau = k * dtau_sample exactly (sample_index[0]
@@ -260,6 +293,10 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     nm = mesh.shape[0]
     nbod = u.shape[0]
     x0, xd0, x1, xd1 = wx[0], wx[1], wx[2], wx[3]
+    faulty = False
+    for l in range(fault.shape[0]):
+        if fault[l, F_PERIOD] != 0.0:
+            faulty = True
     n_ev = 0
     status = STATUS_OK
     h_nom = dtau_sample / sub_steps
@@ -268,6 +305,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
         rot[0, n] = math.cos(0.5 * omega[n] * h_nom)
         rot[1, n] = math.sin(0.5 * omega[n] * h_nom)
     excitation(c, s, omega, mesh_stage, mesh, ex, START)
+    if faulty:
+        apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
     for k in range(n_samples):
         base = sample_index[0] * dtau_sample
         j = 0
@@ -286,7 +325,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     break
                 if abs(h - h_nom) <= 1e-12 * h_nom:  # the nominal step, up to round-off in target
                     h = h_nom
-                _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se)
+                _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault, faulty)
                 rk4(h, u, v, ex, act, off, mesh, method != METHOD_PLAIN, b, minv, acc0, body_offset, planets, mesh_offset,
                     shaft, w)
                 counters[C_TRIALS] += 1
@@ -315,7 +354,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                         counters[C_CROSSINGS] += 1
                         hc = frac * h
                         if hc > 1e-12 * (1.0 + h):
-                            _prepare(hc, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se)
+                            _prepare(hc, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault,
+                                     faulty)
                             rk4(hc, u, v, ex, act, off, mesh, True, b, minv, acc0, body_offset, planets,
                                 mesh_offset, shaft, w)
                             counters[C_TRIALS] += 1
@@ -349,6 +389,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 c[0] = 1.0
                 s[0] = 0.0
                 excitation(c, s, omega, mesh_stage, mesh, ex, START)
+                if faulty:
+                    apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
                 if n_ev < ev_tau.shape[0]:
                     ev_tau[n_ev] = st[0]
                     mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, ev_x[n_ev], ev_xd[n_ev])
@@ -368,6 +410,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             c[n] = math.cos(phase[n])
             s[n] = math.sin(phase[n])
         excitation(c, s, omega, mesh_stage, mesh, ex, START)
+        if faulty:
+            apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
         out_tau[k] = st[0]
         for n in range(nst):  # mesh phase = 2 pi turns + phase: which tooth is in mesh, where the carrier is
             out_phase[k, n] = phase[n]

@@ -89,6 +89,9 @@ class MeshStepper:
         self._method = {"plain": kernel.METHOD_PLAIN, "locate": kernel.METHOD_LOCATE}[
             params.contact_method
         ]
+        self._error_amplitude = tr.error_amplitude[:nm].copy()
+        self._fault = np.zeros((nm, 5))
+        self._fault[:, kernel.F_PHASE] = tr.error_phase[:nm]
         self._shaft = np.zeros((params.num_stages - 1, 2))
         self._shaft[:, 0] = tr.mean_stiffness[nm:] / k_ref
         # external force: rigid component removed M-orthogonally (MODEL.md section 2)
@@ -106,6 +109,10 @@ class MeshStepper:
         self._omega = np.empty(nst)
         self._apply_xi()
         self._apply_omega()
+        self._fault_severity = params.fault_severity
+        self._wear_level = params.wear_level
+        self._apply_fault()
+        self._apply_wear()
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -142,6 +149,7 @@ class MeshStepper:
         x, xd = np.empty(nc), np.empty(nc)
         ex = self._work["ex"]
         kernel.excitation(self._c, self._s, self._omega, self._mesh_stage, self._mesh, ex, kernel.START)
+        kernel.apply_faults(ex, kernel.START, 0.0, self.phase, self.turns, self._omega, self._mesh_stage, self._fault)
         kernel.mesh_state(self.u, self.v, ex, kernel.START, self._body_offset, self._planets, self._mesh_offset, x, xd)
         return x, xd
 
@@ -201,6 +209,60 @@ class MeshStepper:
             raise ParameterError(f"input_speed = {value!r}: allowed: a finite speed > 0 rad/s")
         self.omega_m = self.train.omega_from_input_speed(float(value))
 
+    @property
+    def fault_severity(self) -> float:
+        """Stiffness reduction at the peak of the faulty tooth's engagement (dimensionless)."""
+        return self._fault_severity
+
+    @fault_severity.setter
+    def fault_severity(self, value: float) -> None:
+        self._fault_severity = check_value("fault_severity", value)
+        self._apply_fault()
+
+    @property
+    def wear_level(self) -> float:
+        return self._wear_level
+
+    @wear_level.setter
+    def wear_level(self, value: float) -> None:
+        self._wear_level = check_value("wear_level", value)
+        self._apply_wear()
+
+    def _apply_fault(self) -> None:
+        """Fill the fault table: which meshes the faulty tooth enters, and when (MODEL: tooth tracking)."""
+        p = self.params
+        table = self._fault
+        table[:, kernel.F_PERIOD : kernel.F_PHASE] = 0.0
+        if p.fault_gear == "none" or self._fault_severity == 0.0:
+            return  # exactly the healthy model
+        n = p.fault_stage - 1
+        count = p.planets[n]
+        first = int(self._mesh_offset[n])
+        sp = [first + i for i in range(count)]
+        rp = [first + count + i for i in range(count)]
+        j = p.fault_tooth
+        if p.fault_gear == "sun":  # planet i meets sun tooth j when its mesh cycle count = -j (mod Z_s)
+            rows = [(l, p.sun_teeth[n], (-j) % p.sun_teeth[n]) for l in sp]
+        elif p.fault_gear == "ring":  # planet i passes ring tooth j when its mesh cycle count = j (mod Z_r)
+            rows = [(l, p.ring_teeth[n], j % p.ring_teeth[n]) for l in rp]
+        else:  # a planet tooth meets the sun, and about half a planet later the ring, once per Z_p cycles
+            z_p, i = p.planet_teeth[n], p.fault_planet - 1
+            rows = [(sp[i], z_p, j % z_p), (rp[i], z_p, (j + round(z_p / 2)) % z_p)]
+        for l, period, residue in rows:
+            table[l, kernel.F_PERIOD] = period
+            table[l, kernel.F_RESIDUE] = residue
+            table[l, kernel.F_STIFFNESS] = self._fault_severity
+            table[l, kernel.F_ERROR] = self._fault_severity * p.fault_error
+
+    def _apply_wear(self) -> None:
+        """Distributed wear: the error amplitude of every mesh of the worn stage grows by wear_level."""
+        amp = self._error_amplitude.copy()
+        worn = self.train.stage[: self._num_meshes] == self.params.wear_stage - 1
+        amp[worn] *= 1.0 + self._wear_level
+        phase = self.train.error_phase[: self._num_meshes]
+        self._mesh[:, kernel.PRE] = amp * np.cos(phase)
+        self._mesh[:, kernel.PIM] = amp * np.sin(phase)
+
     def _apply_xi(self) -> None:
         tr = self.train
         zeta = tr.damping(self._xi) / (tr.m_eq1 * tr.w_d)
@@ -245,7 +307,7 @@ class MeshStepper:
             self._body_offset, self._planets, self._mesh_offset, self._shaft,
             w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], self._counters, MAX_SPLITS_PER_STEP,
             out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
-            self.turns, out_phase, out_turns,
+            self.turns, out_phase, out_turns, self._fault,
         )
         self._sync_stats()
         # No per-call clean-up of the rigid velocity: A^T f has no rigid component, so
