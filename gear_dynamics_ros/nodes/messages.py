@@ -60,6 +60,35 @@ def _pack(rows: np.ndarray, row_label: str) -> Float64MultiArray:
     return msg
 
 
+def pack_rows(t: np.ndarray, *columns: np.ndarray) -> Float64MultiArray:
+    """A sensor batch: column t (s), then the given columns (each (n,) or (n, k)), dim[0] 'samples'."""
+    parts = [np.asarray(t, dtype=np.float64)[:, None]]
+    parts += [np.asarray(c, dtype=np.float64).reshape(len(t), -1) for c in columns]
+    return _pack(np.hstack(parts), SAMPLES_LABEL)
+
+
+def decode_rows(msg: Float64MultiArray) -> np.ndarray:
+    """The (rows, columns) table of any of the package's Float64MultiArray topics (a view, no copy)."""
+    rows, cols = msg.layout.dim[0].size, msg.layout.dim[1].size
+    return np.frombuffer(msg.data, dtype=np.float64, count=rows * cols).reshape(rows, cols)
+
+
+def sensor_columns(channels: Sequence[str], stages: int) -> dict[str, list[str]]:
+    """Column names of the physical topics (the first column of each is t in s)."""
+    return {
+        "mesh_force": ["t"] + [c.replace("x_", "f_", 1) for c in channels],
+        "mesh_displacement_si": ["t"] + list(channels),
+        "accelerometer": ["t"] + [f"a_stage{n + 1}" for n in range(stages)],
+        "tachometer": ["t", "input_shaft_angle"],
+        "tachometer/pulses": ["t"],
+    }
+
+
+SENSOR_UNITS = {"mesh_force": "N", "mesh_displacement_si": "m", "accelerometer": "m/s^2",
+                "tachometer": "rad (angle of sun 1, wrapped to [0, 2 pi))",
+                "tachometer/pulses": "s (once-per-revolution times of sun 1)"}
+
+
 def pack_samples(t: np.ndarray, x: np.ndarray, xdot: np.ndarray) -> Float64MultiArray:
     """One ``mesh_displacement`` message: t (s, (n,)), xbar and dxbar/dtau ((n, coordinates))."""
     return _pack(np.column_stack((t, x, xdot)), SAMPLES_LABEL)

@@ -6,7 +6,7 @@ numerics are the stepper's, all message layouts are :mod:`.messages`'.
 Parameters: every key of the model schema (defaults: the ``paper`` preset),
 plus ``input_speed`` (rad/s of sun 1, the same value as ``omega_m``),
 ``realtime``, ``batch_rate``, ``speed_ramp_limit`` and ``max_backlog``.
-At runtime ``xi``, ``omega_m`` / ``input_speed``, ``backlash``, ``torque_in``,
+At runtime ``xi``, ``omega_m`` / ``input_speed``, ``backlash``, ``torque_in``, the fault and wear keys,
 ``speed_ramp_limit`` and ``max_backlog`` can change; the rest is read-only.
 
 Topics: subscribes ``speed`` and ``damping`` (std_msgs/Float64); publishes
@@ -70,12 +70,17 @@ from ..model.parameters import (
     read_parameter_file,
     validate,
 )
-from ..solver.stepper import MeshStepper
+from ..sensor.accelerometer import AccelerometerSpec
+from ..sensor.chain import SensorChain
+from ..solver.stepper import MeshStepper, SampleBlock
 from . import messages
 
 NODE_NAME = "sim_node"
 #: model parameters that may change while the simulation runs
-RUNTIME_MODEL = ("xi", "omega_m", "backlash", "torque_in")
+RUNTIME_MODEL = ("xi", "omega_m", "backlash", "torque_in", "fault_gear", "fault_stage", "fault_planet",
+                 "fault_tooth", "fault_severity", "fault_error", "wear_stage", "wear_level")
+#: runtime changes that need a new stepper (it continues from the old one's state)
+REBUILD_MODEL = ("torque_in", "fault_gear", "fault_stage", "fault_planet", "fault_tooth", "fault_error", "wear_stage")
 #: a realtime batch never integrates more than this many nominal batches (the rest waits or is dropped)
 MAX_BATCH_FACTOR = 4
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -98,6 +103,17 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, str, float | None, float | None, bool
     "speed_ramp_limit": (0.0, "rad/s^2", "largest rate of change of the input speed, applied per batch; 0 = instantaneous",
                          0.0, 1e9, True),
     "max_backlog": (0.5, "s", "realtime: a backlog beyond this is dropped (the schedule skips ahead)", 0.01, 60.0, True),
+    "sensor_outputs": (True, "", "publish mesh forces, SI displacements, accelerometers and the tachometer",
+                       None, None, False),
+    "accelerometer_angle": (0.0, "rad", "position of each stage's housing accelerometer (planet 1 starts at 0)",
+                            -7.0, 7.0, False),
+    "accelerometer_path_width": (2.0944, "rad", "angular width of the planet-pass transfer window", 0.01, 6.2832,
+                                 False),
+    "accelerometer_resonance_hz": (9000.0, "Hz", "housing/sensor resonance", 10.0, 25000.0, False),
+    "accelerometer_damping": (0.05, "", "damping ratio of that resonance", 0.001, 0.99, False),
+    "accelerometer_modal_mass": (5.0, "kg", "modal mass of the housing mode", 0.001, 1e6, False),
+    "accelerometer_antialias_hz": (20000.0, "Hz", "anti-alias low-pass cut-off", 10.0, 25000.0, False),
+    "accelerometer_snr_db": (40.0, "dB", "signal-to-noise ratio of the accelerometer", -20.0, 200.0, False),
 }
 
 
@@ -223,6 +239,20 @@ class SimNode(Node):
         self._description_pub = self.create_publisher(String, "mesh_displacement/description", latched)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10)
+        self._sensor = None
+        if self._node["sensor_outputs"]:
+            spec = AccelerometerSpec(
+                angle=self._node["accelerometer_angle"], path_width=self._node["accelerometer_path_width"],
+                resonance_hz=self._node["accelerometer_resonance_hz"],
+                resonance_damping=self._node["accelerometer_damping"],
+                modal_mass=self._node["accelerometer_modal_mass"],
+                antialias_hz=self._node["accelerometer_antialias_hz"], snr_db=self._node["accelerometer_snr_db"])
+            try:
+                self._sensor = SensorChain(self._stepper, spec)
+            except ValueError as err:
+                raise ParameterError(str(err)) from None
+            self._sensor_pubs = {name: self.create_publisher(Float64MultiArray, name, data_qos)
+                                 for name in messages.SENSOR_UNITS}
         self.create_subscription(Float64, "speed", self._on_speed, 10)
         self.create_subscription(Float64, "damping", self._on_damping, 10)
 
@@ -286,6 +316,8 @@ class SimNode(Node):
                     st.seconds(block.poincare_tau[ev]), block.poincare_tau[ev],
                     block.poincare_x[ev], block.poincare_xdot[ev],
                 ))
+            if self._sensor is not None:
+                self._publish_sensor(block, keep)
             if self._clock_pub is not None:
                 self._clock_pub.publish(ClockMsg(clock=_stamp(float(t[-1]))))
         self._batches += 1
@@ -301,6 +333,21 @@ class SimNode(Node):
             st.restart()
             self._restarts += 1
         self._busy_s += time.perf_counter() - start
+
+    def _publish_sensor(self, block, keep: int) -> None:
+        """The physical outputs of the batch's first ``keep`` samples (same sample times as the stream)."""
+        if keep < len(block):
+            block = SampleBlock(block.tau[:keep], block.x[:keep], block.xdot[:keep], block.poincare_tau,
+                                block.poincare_x, block.poincare_xdot, phase=block.phase[:keep],
+                                turns=block.turns[:keep])
+        out = self._sensor.process(block)
+        pubs = self._sensor_pubs
+        pubs["mesh_force"].publish(messages.pack_rows(out.t, out.force))
+        pubs["mesh_displacement_si"].publish(messages.pack_rows(out.t, out.displacement))
+        pubs["accelerometer"].publish(messages.pack_rows(out.t, out.acceleration))
+        pubs["tachometer"].publish(messages.pack_rows(out.t, out.shaft_angle))
+        if len(out.pulses):
+            pubs["tachometer/pulses"].publish(messages.pack_rows(out.pulses))
 
     def _apply_ramp(self, n: int) -> None:
         """Move the speed towards the target, by at most speed_ramp_limit * (n / sample_rate)."""
@@ -428,8 +475,12 @@ class SimNode(Node):
             return SetParametersResult(successful=True)
         st = self._stepper
         new = self._params.replace(**model)
-        if "torque_in" in model and new.torque_in != self._params.torque_in:
+        if any(k in model and getattr(new, k) != getattr(self._params, k) for k in REBUILD_MODEL):
             self._rebuild(new)
+        if "fault_severity" in model:
+            self._stepper.fault_severity = new.fault_severity
+        if "wear_level" in model:
+            self._stepper.wear_level = new.wear_level
         if "xi" in model:
             self._stepper.xi = new.xi
         if "backlash" in model:
@@ -447,7 +498,10 @@ class SimNode(Node):
         new = MeshStepper(params.replace(xi=old.xi, omega_m=old.omega_m, backlash=old.backlash))
         new.set_state(old.get_state())
         self._stepper = new
-        self.get_logger().info(f"torque_in = {params.torque_in:g} N m: stepper rebuilt, state kept")
+        if self._sensor is not None:
+            self._sensor.stepper = new  # same train, same scales; filters and noise carry on
+        self.get_logger().info(f"torque_in = {params.torque_in:g} N m, fault {params.fault_gear} "
+                               f"(severity {params.fault_severity:g}): stepper rebuilt, state kept")
 
     def _after_set(self, params: list[Parameter]) -> None:
         if self._syncing:
@@ -480,6 +534,11 @@ class SimNode(Node):
         doc = messages.stream_description(
             st.train.channels, st.sample_rate, st.train.w_d, st.train.nominal_clearance, self._resolved()
         )
+        if self._sensor is not None:
+            doc["sensor_topics"] = {
+                name: {"columns": cols, "unit": messages.SENSOR_UNITS[name]}
+                for name, cols in messages.sensor_columns(st.train.channels, st.params.num_stages).items()
+            }
         self._description_pub.publish(messages.pack_description(doc))
 
     def _publish_diagnostics(self) -> None:
@@ -534,7 +593,20 @@ class SimNode(Node):
             level=level, name=f"{self.get_name()}: simulation", message=message,
             hardware_id="gear_dynamics_ros", values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
-        array = DiagnosticArray(status=[status])
+        statuses = [status]
+        indicators = self._sensor.indicators() if self._sensor is not None else None
+        if indicators is not None:
+            statuses.append(DiagnosticStatus(
+                level=DiagnosticStatus.OK, name=f"{self.get_name()}: condition",
+                message=f"stage-1 accelerometer over the last second: rms {indicators['rms']:.4g} m/s^2, "
+                        f"kurtosis {indicators['kurtosis']:.3g}",
+                hardware_id="gear_dynamics_ros",
+                values=[KeyValue(key=k, value=repr(float(v))) for k, v in indicators.items()]
+                + [KeyValue(key="fault_gear", value=self._params.fault_gear),
+                   KeyValue(key="fault_severity", value=repr(self._stepper.fault_severity)),
+                   KeyValue(key="wear_level", value=repr(self._stepper.wear_level))],
+            ))
+        array = DiagnosticArray(status=statuses)
         array.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(array)
 
