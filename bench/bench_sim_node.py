@@ -6,6 +6,8 @@ it spends integrating and publishing (its compute_share, so headroom = 1 / share
 and the end-to-end latency from a sample's due time to its receipt here.
 
 Run: .venv/bin/python bench/bench_sim_node.py [--seconds 10]
+Two runs: the dimensionless stream alone (sensor_outputs:=false) and with the
+physical outputs and accelerometers; their compute-share ratio is the sensor's cost.
 """
 
 from __future__ import annotations
@@ -29,10 +31,7 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seconds", type=float, default=10.0)
-    args = parser.parse_args()
+def measure(seconds: float, extra: list[str]) -> dict:
     domain = random.randint(100, 200)
     os.environ.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                        "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE), "ROS_LOG_DIR": "/tmp/gear_dynamics_bench_log"})
@@ -44,7 +43,7 @@ def main() -> None:
     from gear_dynamics_ros.nodes import messages
 
     proc = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node", "--ros-args",
-                             "--params-file", str(ROOT / "config" / "paper.yaml")], env=dict(os.environ))
+                             "--params-file", str(ROOT / "config" / "paper.yaml"), *extra], env=dict(os.environ))
     rclpy.init()
     node = rclpy.create_node("bench_subscriber")
     received: list[tuple[float, float, int]] = []  # (receipt monotonic, t of last sample, samples)
@@ -72,7 +71,7 @@ def main() -> None:
         received.clear()
         cpu0, wall0 = cpu_seconds(proc.pid), time.monotonic()
         shares = []
-        while time.monotonic() < wall0 + args.seconds:
+        while time.monotonic() < wall0 + seconds:
             rclpy.spin_once(node, timeout_sec=0.05)
             if "compute_share" in diag:
                 shares.append(float(diag.pop("compute_share")))
@@ -83,23 +82,38 @@ def main() -> None:
         rate = 51200.0
         sim_span = sum(n for _, _, n in received) / rate
         lat = np.array([r - (origin + (round(t * rate) - origin_sample) / rate) for r, t, _ in received])
-        print(f"# sim_node live at 51.2 kHz, one subscriber in another process, {wall:.1f} s")
-        print("| figure | value |")
-        print("|---|---|")
-        print(f"| achieved real-time factor (simulated s received / wall s) | {sim_span / wall:.3f} |")
-        print(f"| node CPU share of one core (/proc) | {cpu / wall:.2f} |")
         share = float(np.median(shares)) if shares else float("nan")
-        print(f"| node compute share (integrating and publishing) | {share:.2f} |")
-        print(f"| real-time headroom (1 / compute share) | {1 / share:.1f}x |")
-        print(f"| batches received | {len(received)} |")
-        print(f"| end-to-end latency, last sample of a batch: median / p99 / max (ms) | "
-              f"{1e3 * np.median(lat):.1f} / {1e3 * np.percentile(lat, 99):.1f} / {1e3 * lat.max():.1f} |")
-        print(f"| dropped samples, late batches (node) | {diag.get('dropped_samples')}, {diag.get('late_batches')} |")
+        return {
+            "achieved real-time factor (simulated s received / wall s)": f"{sim_span / wall:.3f}",
+            "node CPU share of one core (/proc)": f"{cpu / wall:.2f}",
+            "node compute share (integrating and publishing)": f"{share:.3f}",
+            "real-time headroom (1 / compute share)": f"{1 / share:.1f}x",
+            "batches received": f"{len(received)}",
+            "end-to-end latency, last sample of a batch: median / p99 / max (ms)":
+                f"{1e3 * np.median(lat):.1f} / {1e3 * np.percentile(lat, 99):.1f} / {1e3 * lat.max():.1f}",
+            "dropped samples, late batches (node)": f"{diag.get('dropped_samples')}, {diag.get('late_batches')}",
+        }
     finally:
         proc.send_signal(2)
         proc.wait(timeout=20)
         node.destroy_node()
         rclpy.shutdown()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    args = parser.parse_args()
+    plain = measure(args.seconds, ["-p", "sensor_outputs:=false"])
+    sensor = measure(args.seconds, ["-p", "sensor_outputs:=true"])
+    print(f"# sim_node live at 51.2 kHz, one subscriber to mesh_displacement in another process, {args.seconds:g} s each")
+    print("| figure | dimensionless stream only | with physical outputs and accelerometers |")
+    print("|---|---|---|")
+    for key in plain:
+        print(f"| {key} | {plain[key]} | {sensor[key]} |")
+    a = float(plain["node compute share (integrating and publishing)"])
+    b = float(sensor["node compute share (integrating and publishing)"])
+    print(f"\nphysical outputs cost: {100 * (b / a - 1):.1f} % more compute than the dimensionless stream")
 
 
 if __name__ == "__main__":

@@ -76,17 +76,17 @@ def decode_rows(msg: Float64MultiArray) -> np.ndarray:
 def sensor_columns(channels: Sequence[str], stages: int) -> dict[str, list[str]]:
     """Column names of the physical topics (the first column of each is t in s)."""
     return {
-        "mesh_force": ["t"] + [c.replace("x_", "f_", 1) for c in channels],
-        "mesh_displacement_si": ["t"] + list(channels),
-        "accelerometer": ["t"] + [f"a_stage{n + 1}" for n in range(stages)],
-        "tachometer": ["t", "input_shaft_angle"],
+        "mesh_physical": ["t"] + [c.replace("x_", "f_", 1) for c in channels] + [c + "_m" for c in channels],
+        "accelerometer": ["t"] + [f"a_stage{n + 1}" for n in range(stages)] + ["input_shaft_angle"],
         "tachometer/pulses": ["t"],
     }
 
 
-SENSOR_UNITS = {"mesh_force": "N", "mesh_displacement_si": "m", "accelerometer": "m/s^2",
-                "tachometer": "rad (angle of sun 1, wrapped to [0, 2 pi))",
-                "tachometer/pulses": "s (once-per-revolution times of sun 1)"}
+SENSOR_UNITS = {
+    "mesh_physical": "f_*: dynamic mesh force, N; x_*_m: mesh displacement, m (xbar * b_c)",
+    "accelerometer": "a_stage*: housing acceleration, m/s^2; input_shaft_angle: sun-1 angle, rad in [0, 2 pi)",
+    "tachometer/pulses": "t: once-per-revolution times of sun 1, s",
+}
 
 
 def pack_samples(t: np.ndarray, x: np.ndarray, xdot: np.ndarray) -> Float64MultiArray:

@@ -342,10 +342,9 @@ class SimNode(Node):
                                 turns=block.turns[:keep])
         out = self._sensor.process(block)
         pubs = self._sensor_pubs
-        pubs["mesh_force"].publish(messages.pack_rows(out.t, out.force))
-        pubs["mesh_displacement_si"].publish(messages.pack_rows(out.t, out.displacement))
-        pubs["accelerometer"].publish(messages.pack_rows(out.t, out.acceleration))
-        pubs["tachometer"].publish(messages.pack_rows(out.t, out.shaft_angle))
+        pubs["mesh_physical"].publish(messages.pack_rows(out.t, out.force, out.displacement))
+        # the tachometer angle travels with the accelerometers, as a DAQ records a tacho channel
+        pubs["accelerometer"].publish(messages.pack_rows(out.t, out.acceleration, out.shaft_angle))
         if len(out.pulses):
             pubs["tachometer/pulses"].publish(messages.pack_rows(out.pulses))
 

@@ -51,7 +51,7 @@ class AccelerometerSpec:
 
 def path_gain(relative_angle: np.ndarray, width: float) -> np.ndarray:
     """Hann window of angular width ``width`` centred at 0 (angles wrapped to (-pi, pi])."""
-    d = np.angle(np.exp(1j * relative_angle))
+    d = np.mod(relative_angle + math.pi, 2.0 * math.pi) - math.pi
     return np.where(np.abs(d) < width / 2, 0.5 * (1.0 + np.cos(2.0 * math.pi * d / width)), 0.0)
 
 

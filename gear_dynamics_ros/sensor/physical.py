@@ -33,8 +33,8 @@ class PhysicalScales:
 
 
 def backlash_function(x: np.ndarray, b: float) -> np.ndarray:
-    """g(x) of MODEL.md Eq. 7, vectorised."""
-    return np.where(x > b, x - b, np.where(x < -b, x + b, 0.0))
+    """g(x) of MODEL.md Eq. 7, vectorised: x - clip(x, -b, b) is x - b above b, 0 inside, x + b below -b."""
+    return x - np.clip(x, -b, b)
 
 
 def mesh_forces(scales: PhysicalScales, x: np.ndarray, xdot: np.ndarray, phase: np.ndarray, backlash: float,
@@ -44,9 +44,11 @@ def mesh_forces(scales: PhysicalScales, x: np.ndarray, xdot: np.ndarray, phase: 
     f = k(t) b_c g(xbar) + c w_d b_c xbar' on meshes (k(t) from the mesh phase),
     K b_c xbar + c w_d b_c xbar' on shafts. ``damping``: c per coordinate, N s/m.
     """
-    stage_phase = phase[:, scales.stage]  # (n, coordinates)
-    k = scales.k_mean + scales.k_amp * np.cos(stage_phase + scales.stiffness_phase)
-    g = np.where(scales.is_shaft, x, backlash_function(x, backlash))
+    # cos(phi_n + phi_k) from the stages' cos and sin: a few transcendental calls per sample, not one per mesh
+    cos_n, sin_n = np.cos(phase)[:, scales.stage], np.sin(phase)[:, scales.stage]
+    k = scales.k_mean + scales.k_amp * (cos_n * np.cos(scales.stiffness_phase) - sin_n * np.sin(scales.stiffness_phase))
+    g = backlash_function(x, backlash)
+    g[:, scales.is_shaft] = x[:, scales.is_shaft]  # shafts have no clearance
     return scales.b_c * (k * g + damping * scales.w_d * xdot)
 
 

@@ -31,25 +31,26 @@ def test_physical_topics_share_the_sample_times(launch):
     got = subscribe_sensor(probe)
     probe.wait_matched(sim, subs=("samples", "description", *got))
     probe.spin_until(lambda: probe.sample_count() > 20000 and all(sum(len(a) for a in got[n]) > 20000 for n in
-                                                                  ("accelerometer", "mesh_displacement_si",
-                                                                   "mesh_force")),
+                                                                  ("accelerometer", "mesh_physical")),
                      MATCH_TIMEOUT_S, "20000 samples and rows of every sensor topic", sim)
     t, x, _ = probe.all_samples()
-    si = np.concatenate(got["mesh_displacement_si"])
-    common = np.intersect1d(t, si[:, 0])
+    phys = np.concatenate(got["mesh_physical"])
+    assert phys.shape[1] == 1 + 15 + 15
+    common = np.intersect1d(t, phys[:, 0])
     assert len(common) > 10000
-    i, j = np.searchsorted(t, common), np.searchsorted(si[:, 0], common)
-    assert np.allclose(si[j, 1:], x[i] * 5e-6, rtol=1e-12, atol=0)
+    i, j = np.searchsorted(t, common), np.searchsorted(phys[:, 0], common)
+    assert np.allclose(phys[j, 16:], x[i] * 5e-6, rtol=1e-12, atol=0)
+    # the shaft force is K b_c xbar (no clearance, no damping in the paper)
+    assert np.allclose(phys[j, 15], 1e9 * 5e-6 * x[i, 14], rtol=1e-12)
     acc = np.concatenate(got["accelerometer"])
-    assert acc.shape[1] == 3 and np.isfinite(acc).all() and np.std(acc[:, 1]) > 0
-    force_t = np.concatenate(got["mesh_force"])[:, 0]
-    assert np.all(np.isin(force_t[len(force_t) // 10:], t))  # after matching, every row is a stream sample
+    assert acc.shape[1] == 4 and np.isfinite(acc).all() and np.std(acc[:, 1]) > 0
+    assert np.all((acc[:, 3] >= 0) & (acc[:, 3] < 2 * math.pi))
     pulses = np.concatenate(got["tachometer/pulses"])[:, 0]
     speed = 1.06 * 33848.918 * (14 + 64) / (14 * 64)
     assert np.allclose(np.diff(pulses), 2 * math.pi / speed, rtol=1e-6)
     desc = probe.descriptions[-1]
-    assert desc["sensor_topics"]["accelerometer"]["columns"] == ["t", "a_stage1", "a_stage2"]
-    assert desc["sensor_topics"]["mesh_force"]["unit"] == "N"
+    assert desc["sensor_topics"]["accelerometer"]["columns"] == ["t", "a_stage1", "a_stage2", "input_shaft_angle"]
+    assert desc["sensor_topics"]["mesh_physical"]["columns"][1] == "f_s1p1"
     assert sim.stop() == 0
 
 
