@@ -113,3 +113,20 @@ def test_wear_grows_the_response():
 def test_bad_fault_settings_are_refused(sets, key):
     with pytest.raises(ParameterError, match=key):
         load_parameters([PAPER], sets)
+
+
+def test_ring_tooth_fault_is_passed_by_each_planet_once_per_carrier_revolution():
+    """Each planet passes the faulty ring tooth once per Z_r mesh cycles; N passes per carrier revolution."""
+    healthy = stepper()
+    faulty = stepper("fault_gear=ring", "fault_tooth=10", "fault_severity=0.4", "fault_error=1.0")
+    a, b = healthy.advance(round(0.1 * FS)), faulty.advance(round(0.1 * FS))
+    t = healthy.seconds(a.tau)
+    f_m = 1.06 * healthy.train.w_d / (2 * math.pi)
+    z_r = 64
+    count = 0
+    for col in (3, 4, 5):  # x_r1p1..3
+        times = pulse_times(a.x[:, col] - b.x[:, col], t, 0.5 * z_r / f_m)
+        assert len(times) >= 0.1 * f_m / z_r - 2
+        assert np.allclose(np.diff(times), z_r / f_m, rtol=0.05), (col, np.diff(times))
+        count += len(times)
+    assert count / (t[-1] - t[0]) == pytest.approx(3 * f_m / z_r, rel=0.15)
