@@ -79,10 +79,15 @@ class VirtualAccelerometer:
         return np.sum(path_gain(rel, self.spec.path_width) * ring_forces, axis=1)
 
     def process(self, ring_forces: np.ndarray, carrier_angle: np.ndarray) -> np.ndarray:
-        """Acceleration samples (m/s^2) for a batch; filter and noise state carry to the next batch."""
-        f = self.force_at_sensor(ring_forces, carrier_angle)
-        y, self._zi_res = signal.sosfilt(self._res, f, zi=self._zi_res)
-        y, self._zi_aa = signal.sosfilt(self._aa, y, zi=self._zi_aa)
+        """Acceleration samples (m/s^2) for a batch; filter and noise state carry to the next batch.
+
+        The same arithmetic as force_at_sensor followed by scipy.signal.sosfilt, compiled.
+        """
+        from .kernels import accelerometer
+
+        y = np.empty(len(carrier_angle))
+        accelerometer(np.ascontiguousarray(ring_forces), np.ascontiguousarray(carrier_angle), self.planet_angles,
+                      self.spec.angle, self.spec.path_width, self._res, self._zi_res, self._aa, self._zi_aa, y)
         if len(y) and math.isfinite(self.spec.snr_db):
             rms = float(np.sqrt(np.mean(y * y)))
             # running RMS over about a second, so the noise level does not jump from batch to batch

@@ -44,12 +44,15 @@ def mesh_forces(scales: PhysicalScales, x: np.ndarray, xdot: np.ndarray, phase: 
     f = k(t) b_c g(xbar) + c w_d b_c xbar' on meshes (k(t) from the mesh phase),
     K b_c xbar + c w_d b_c xbar' on shafts. ``damping``: c per coordinate, N s/m.
     """
-    # cos(phi_n + phi_k) from the stages' cos and sin: a few transcendental calls per sample, not one per mesh
-    cos_n, sin_n = np.cos(phase)[:, scales.stage], np.sin(phase)[:, scales.stage]
-    k = scales.k_mean + scales.k_amp * (cos_n * np.cos(scales.stiffness_phase) - sin_n * np.sin(scales.stiffness_phase))
-    g = backlash_function(x, backlash)
-    g[:, scales.is_shaft] = x[:, scales.is_shaft]  # shafts have no clearance
-    return scales.b_c * (k * g + damping * scales.w_d * xdot)
+    from . import kernels
+
+    out = np.empty_like(x)
+    # cos(phi_n + phi_k) from the stages' cos and sin: two transcendental calls per stage and sample
+    kernels.mesh_forces(np.ascontiguousarray(x), np.ascontiguousarray(xdot), np.cos(phase), np.sin(phase),
+                        scales.stage, scales.k_mean, scales.k_amp, np.cos(scales.stiffness_phase),
+                        np.sin(scales.stiffness_phase), scales.is_shaft, float(backlash),
+                        np.asarray(damping, dtype=float) * scales.w_d, scales.b_c, out)
+    return out
 
 
 def displacements_m(scales: PhysicalScales, x: np.ndarray) -> np.ndarray:

@@ -116,3 +116,21 @@ def test_path_gain_is_a_hann_window():
     assert path_gain(np.array([0.0]), 1.0)[0] == 1.0
     assert path_gain(np.array([0.6]), 1.0)[0] == 0.0
     assert path_gain(np.array([2 * math.pi]), 1.0)[0] == pytest.approx(1.0)
+
+
+def test_compiled_chain_equals_the_numpy_and_scipy_formulation():
+    from scipy import signal
+
+    from gear_dynamics_ros.sensor.accelerometer import VirtualAccelerometer
+
+    st = MeshStepper(load_parameters([PAPER], ["xi=0.12"]))
+    st.advance_periods(100)
+    chain = SensorChain(st, AccelerometerSpec(snr_db=math.inf))
+    block = st.advance(3000)
+    out = chain.process(block)
+    fresh = VirtualAccelerometer(AccelerometerSpec(snr_db=math.inf), 3, FS)
+    from gear_dynamics_ros.sensor.physical import carrier_angle
+
+    f = fresh.force_at_sensor(out.force[:, 3:6], carrier_angle(st.train, 0, block.phase, block.turns))
+    y = signal.sosfilt(fresh._aa, signal.sosfilt(fresh._res, f))
+    assert np.allclose(out.acceleration[:, 0], y, rtol=1e-10, atol=1e-9 * np.abs(y).max())
