@@ -18,7 +18,14 @@ from ..model.train import RING_PLANET
 from ..solver.stepper import MeshStepper, SampleBlock
 from .accelerometer import AccelerometerSpec, VirtualAccelerometer
 from .indicators import condition_indicators
-from .physical import PhysicalScales, carrier_angle, displacements_m, input_shaft_angle, mesh_forces, once_per_revolution
+from .physical import (
+    PhysicalScales,
+    carrier_angle,
+    displacements_m,
+    input_shaft_angle,
+    mesh_forces,
+    once_per_revolution,
+)
 
 
 @dataclass

@@ -32,7 +32,7 @@ def condition_indicators(a: np.ndarray, sample_rate: float, mesh_hz: float, carr
     def line(f: float) -> float:
         if not 0 < f < freqs[-1]:
             return 0.0
-        k = int(round(f / df))
+        k = round(f / df)
         return float(spec[max(k - 1, 0): k + 2].max())
 
     mesh = sum(line(m * mesh_hz) for m in range(1, harmonics + 1))

@@ -27,7 +27,7 @@ class PhysicalScales:
     is_shaft: np.ndarray
 
     @classmethod
-    def of(cls, train: GearTrain) -> "PhysicalScales":
+    def of(cls, train: GearTrain) -> PhysicalScales:
         return cls(train.nominal_clearance, train.w_d, train.mean_stiffness, train.stiffness_amplitude,
                    train.stiffness_phase, train.stage, train.kind == SHAFT)
 
