@@ -324,6 +324,26 @@ def cmd_live(args: argparse.Namespace) -> int:
     return run_live(args.config, args.seconds, args.record_dir, args.set)
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis.recording_analysis import analyse_recording
+    from .recording.errors import RecordingError
+
+    first = Path(args.files[0])
+    out = args.out or str(first.with_name(first.stem + "_analysis"))
+    try:
+        summary = analyse_recording(args.files, out, args.channel, args.namespace, args.settle, args.points)
+    except RecordingError as err:
+        print(f"gear-dynamics analyze: error: {err}", file=sys.stderr)
+        return 2
+    for s in summary["segments"]:
+        cause = "start" if s["started_by"] is None else f"{s['started_by']['topic']} = {s['started_by']['value']:g}"
+        print(f"segment {s['index']}: {cause}; xi = {s['xi']}, omega_m = {s['omega_m']}; "
+              f"{s['samples_analysed']} samples, {s['poincare_points']} Poincare points: {s['motion']['label']}",
+              file=sys.stderr)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", action="append", metavar="FILE",
                    help="ROS 2 parameter file (repeatable; later files override earlier). Default: the paper preset")
@@ -402,6 +422,17 @@ def build_parser() -> argparse.ArgumentParser:
     _common(cls)
     _analysis_options(cls)
     cls.set_defaults(func=cmd_classify)
+
+    ana = sub.add_parser("analyze", help="segment a recorded sim_node run (MCAP) by its inputs; plots and motion "
+                                         "class per segment")
+    ana.add_argument("files", nargs="+", metavar="FILE.mcap", help="recording(s), in order (a split recording)")
+    ana.add_argument("--channel", default="x_r1p1", help="channel analysed")
+    ana.add_argument("--out", help="directory for the PNGs and analysis.json (default: FILE_analysis)")
+    ana.add_argument("--namespace", default="/", help="namespace of sim_node's topics in the recording")
+    ana.add_argument("--settle", type=float, default=0.05, metavar="SECONDS",
+                     help="simulated time dropped at the start of each segment")
+    ana.add_argument("--points", type=int, default=500, help="last Poincare points of a segment used to classify")
+    ana.set_defaults(func=cmd_analyze)
     return parser
 
 

@@ -1,0 +1,467 @@
+"""Reading MCAP recordings: finalised files, and files cut at any byte or killed while being written.
+
+The file is read record by record from the start (the summary is not needed): every
+complete record, and every chunk whose length, decompression and CRC check out, is
+used; reading stops at the first incomplete or malformed record, and
+:class:`ReadReport` tells how many bytes after it could not be read. A corrupt chunk
+whose framing is intact is skipped (and counted) and reading goes on after it.
+Messages come in file order, i.e. the order they were written.
+
+Errors that make a file unusable raise :class:`RecordingError` (a clear message with the
+file name): a missing file, an empty one, one that is not MCAP, a message type that is
+not installed, a message encoding other than cdr.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import struct
+import zlib
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    MessageIndex,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+from .errors import RecordingError
+from .schemas import MESSAGE_ENCODING, message_class
+
+LOGGER = logging.getLogger("gear_dynamics_ros.recording")
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEADER = struct.Struct("<BQ")
+
+_READERS = {
+    Opcode.HEADER: Header.read,
+    Opcode.FOOTER: Footer.read,
+    Opcode.SCHEMA: Schema.read,
+    Opcode.CHANNEL: Channel.read,
+    Opcode.CHUNK: Chunk.read,
+    Opcode.MESSAGE_INDEX: MessageIndex.read,
+    Opcode.CHUNK_INDEX: ChunkIndex.read,
+    Opcode.ATTACHMENT: Attachment.read,
+    Opcode.ATTACHMENT_INDEX: AttachmentIndex.read,
+    Opcode.STATISTICS: Statistics.read,
+    Opcode.METADATA: Metadata.read,
+    Opcode.METADATA_INDEX: MetadataIndex.read,
+    Opcode.SUMMARY_OFFSET: SummaryOffset.read,
+    Opcode.DATA_END: DataEnd.read,
+}
+
+
+_KNOWN_OPCODES = frozenset(int(op) for op in Opcode)
+
+
+def _opcode_name(opcode: int) -> str:
+    try:
+        return Opcode(opcode).name
+    except ValueError:
+        return f"unknown record (opcode 0x{opcode:02x})"
+
+
+def _parse(opcode: int, body: bytes) -> Any:
+    """The record of one opcode and body; None for opcodes this reader skips. Raises on malformed data."""
+    if opcode == Opcode.MESSAGE:
+        return Message.read(ReadDataStream(io.BytesIO(body)), len(body))
+    reader = _READERS.get(opcode)
+    return None if reader is None else reader(ReadDataStream(io.BytesIO(body)))
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """A channel and its schema: topic, type ('pkg/msg/Type'), encodings, metadata, schema text."""
+
+    id: int
+    topic: str
+    type_name: str
+    message_encoding: str
+    metadata: dict[str, str]
+    schema_encoding: str = ""
+    schema_data: bytes = b""
+
+
+class RecordedMessage(NamedTuple):
+    topic: str
+    type_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    message: Any
+
+
+@dataclass
+class ReadReport:
+    """What a pass over a file found. unreadable_bytes: bytes that could not be read (0 for a sound file)."""
+
+    path: str
+    file_bytes: int = 0
+    readable_bytes: int = 0  # from the start to the end of the last complete record
+    skipped_bytes: int = 0  # corrupt chunks skipped on the way
+    finalised: bool = False  # footer and closing magic present
+    messages: int = 0
+    chunks: int = 0
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def unreadable_bytes(self) -> int:
+        return self.file_bytes - self.readable_bytes + self.skipped_bytes
+
+    @property
+    def complete(self) -> bool:
+        return self.finalised and not self.problems
+
+    def describe(self) -> str:
+        if self.complete:
+            return f"{self.path}: {self.messages} messages, finalised"
+        state = "finalised" if self.finalised else "not finalised (no footer: truncated or still being written)"
+        return (f"{self.path}: {self.messages} messages read from {self.chunks} chunks; {state}; "
+                f"{self.unreadable_bytes} of {self.file_bytes} bytes unreadable"
+                + (f" ({'; '.join(self.problems)})" if self.problems else ""))
+
+
+class McapRecording:
+    """One MCAP file. Opening checks that it exists, is not empty and starts like an MCAP file."""
+
+    def __init__(self, path: str | os.PathLike[str]):
+        self.path = Path(path)
+        name = str(self.path)
+        if self.path.is_dir():
+            inside = sorted(p.name for p in self.path.glob("*.mcap"))
+            hint = f"; pass one of its .mcap files: {', '.join(inside[:5])}" if inside else " (no .mcap files in it)"
+            raise RecordingError(f"is a directory, not an MCAP file{hint}", name)
+        try:
+            self.size = self.path.stat().st_size
+            with open(self.path, "rb") as f:
+                start = f.read(len(MAGIC))
+        except FileNotFoundError:
+            raise RecordingError("no such file", name) from None
+        except OSError as err:
+            raise RecordingError(f"cannot be read: {err.strerror or err}", name) from None
+        if self.size == 0:
+            raise RecordingError("empty file (0 bytes): not an MCAP recording", name)
+        if not MAGIC.startswith(start[: len(MAGIC)]) or (len(start) == len(MAGIC) and start != MAGIC):
+            raise RecordingError(f"not an MCAP file: it starts with {start!r}, an MCAP file with {MAGIC!r}", name)
+        self.header: Header | None = None
+
+    # ------------------------------------------------------------------ records
+
+    def records(self, report: ReadReport | None = None) -> Iterator[Any]:
+        """Every readable record in file order, chunks opened into their schemas, channels and messages.
+
+        Fills report (a fresh one if None) as it goes; never raises for truncated or
+        corrupt data.
+        """
+        report = report if report is not None else ReadReport(str(self.path))
+        with open(self.path, "rb") as f:
+            self.size = os.fstat(f.fileno()).st_size  # a file still being written: what is there now
+            report.path, report.file_bytes = str(self.path), self.size
+            magic = f.read(len(MAGIC))
+            if magic != MAGIC:
+                report.readable_bytes = 0
+                report.problems.append(f"the file ends inside the MCAP magic ({len(magic)} bytes)")
+                return
+            pos = report.readable_bytes = len(MAGIC)
+            while True:
+                if pos == self.size:
+                    report.problems.append(f"the file ends after {pos} bytes without a footer")
+                    return
+                head = f.read(_RECORD_HEADER.size)
+                if len(head) < _RECORD_HEADER.size:
+                    report.problems.append(f"the file ends inside a record header at byte {pos}")
+                    return
+                opcode, length = _RECORD_HEADER.unpack(head)
+                name = _opcode_name(opcode)
+                if opcode not in _KNOWN_OPCODES and opcode < 0x80:  # reserved: the framing itself is broken
+                    report.problems.append(f"{name} at byte {pos}: not an MCAP record (corrupt data)")
+                    return
+                left = self.size - pos - _RECORD_HEADER.size
+                if length > left:
+                    report.problems.append(f"{name} record at byte {pos} is {length} bytes long but the file has "
+                                           f"{left} bytes left (truncated)")
+                    return
+                body = f.read(length)
+                end = pos + _RECORD_HEADER.size + length
+                try:
+                    record = _parse(opcode, body)
+                except Exception as err:  # noqa: BLE001 - malformed bytes raise many kinds of error
+                    # its length was plausible: skip it and go on with the next record
+                    report.problems.append(f"malformed {name} record at byte {pos} skipped: "
+                                           f"{type(err).__name__} {err}")
+                    report.skipped_bytes += end - pos
+                    record = None
+                if isinstance(record, Chunk):
+                    inner, problem = _open_chunk(record)
+                    if problem is not None:
+                        report.problems.append(f"chunk at byte {pos} skipped: {problem}")
+                        report.skipped_bytes += end - pos
+                    else:
+                        report.chunks += 1
+                        yield from inner
+                elif isinstance(record, Header):
+                    self.header = record
+                    yield record
+                elif record is not None:
+                    yield record
+                pos = report.readable_bytes = end
+                if isinstance(record, Footer):
+                    closing = f.read(len(MAGIC))
+                    if closing == MAGIC:
+                        report.finalised = True
+                        report.readable_bytes = pos + len(MAGIC)
+                        if report.readable_bytes < self.size:
+                            report.problems.append(f"{self.size - report.readable_bytes} bytes after the closing "
+                                                   "magic")
+                    else:
+                        report.problems.append("the footer is not followed by the closing magic")
+                    return
+
+    def iter_raw(self, topics: Iterable[str] | None = None,
+                 report: ReadReport | None = None) -> Iterator[tuple[ChannelInfo, Message]]:
+        """(channel, message record) of every readable message, in file order; topics: only these."""
+        wanted = _topic_filter(topics)
+        report = report if report is not None else ReadReport(str(self.path))
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, ChannelInfo] = {}
+        unknown: dict[int, int] = {}
+        for record in self.records(report):
+            if isinstance(record, Message):
+                info = channels.get(record.channel_id)
+                if info is None:
+                    unknown[record.channel_id] = unknown.get(record.channel_id, 0) + 1
+                    continue
+                if wanted is None or info.topic in wanted:
+                    report.messages += 1
+                    yield info, record
+            elif isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel) and record.id not in channels:
+                channels[record.id] = _channel_info(record, schemas.get(record.schema_id))
+        for channel_id, count in unknown.items():
+            report.problems.append(f"{count} messages on channel id {channel_id}, which has no Channel record")
+
+    def messages(self, topics: Iterable[str] | None = None,
+                 report: ReadReport | None = None) -> Iterator[RecordedMessage]:
+        """Decoded messages (rclpy objects) in file order; RecordingError for a type that cannot be decoded."""
+        from rclpy.serialization import deserialize_message
+
+        classes: dict[int, type] = {}
+        for info, record in self.iter_raw(topics, report):
+            cls = classes.get(info.id)
+            if cls is None:
+                cls = classes[info.id] = message_type(info, self.path)
+            try:
+                msg = deserialize_message(record.data, cls)
+            except Exception as err:  # noqa: BLE001 - rclpy raises several kinds for bad CDR
+                raise RecordingError(f"message at log time {record.log_time} ns on {info.topic!r} cannot be "
+                                     f"deserialised as {info.type_name}: {err}", self.path) from None
+            yield RecordedMessage(info.topic, info.type_name, record.log_time, record.publish_time, msg)
+
+    def scan(self, topics: Iterable[str] | None = None) -> Scan:
+        """One pass without decoding: channels, message counts and log-time range per channel, the report."""
+        report = ReadReport(str(self.path))
+        counts: dict[int, int] = {}
+        first: dict[int, int] = {}
+        last: dict[int, int] = {}
+        channels: dict[int, ChannelInfo] = {}
+        for info, record in self.iter_raw(topics, report):
+            channels[info.id] = info
+            counts[info.id] = counts.get(info.id, 0) + 1
+            first.setdefault(info.id, record.log_time)
+            last[info.id] = record.log_time
+        return Scan(channels, counts, first, last, report)
+
+
+@dataclass
+class Scan:
+    """What :meth:`McapRecording.scan` found (channels with at least one message)."""
+
+    channels: dict[int, ChannelInfo]
+    message_counts: dict[int, int]
+    first_log_time: dict[int, int]
+    last_log_time: dict[int, int]
+    report: ReadReport
+
+    @property
+    def start_ns(self) -> int | None:
+        return min(self.first_log_time.values()) if self.first_log_time else None
+
+    @property
+    def end_ns(self) -> int | None:
+        return max(self.last_log_time.values()) if self.last_log_time else None
+
+
+def _open_chunk(chunk: Chunk) -> tuple[list[Any], str | None]:
+    """(records of the chunk, None) or ([], what is wrong)."""
+    try:
+        if chunk.compression == "zstd":
+            import zstandard
+
+            data = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        elif chunk.compression == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.decompress(chunk.data)
+        elif chunk.compression == "":
+            data = chunk.data
+        else:
+            return [], f"unsupported compression {chunk.compression!r}"
+    except Exception as err:  # noqa: BLE001
+        return [], f"cannot decompress ({chunk.compression}): {err}"
+    if len(data) != chunk.uncompressed_size:
+        return [], f"{len(data)} bytes after decompression, the chunk says {chunk.uncompressed_size}"
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        return [], "CRC mismatch"
+    records = []
+    pos = 0
+    while pos < len(data):
+        if pos + _RECORD_HEADER.size > len(data):
+            return [], f"a record header is cut at byte {pos} of the chunk"
+        opcode, length = _RECORD_HEADER.unpack_from(data, pos)
+        body_start = pos + _RECORD_HEADER.size
+        if body_start + length > len(data):
+            return [], f"{_opcode_name(opcode)} at byte {pos} of the chunk runs past its end"
+        if opcode in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE):
+            try:
+                records.append(_parse(opcode, data[body_start: body_start + length]))
+            except Exception as err:  # noqa: BLE001
+                return [], f"malformed {_opcode_name(opcode)} at byte {pos} of the chunk: {err}"
+        pos = body_start + length
+    return records, None
+
+
+def _channel_info(channel: Channel, schema: Schema | None) -> ChannelInfo:
+    return ChannelInfo(
+        id=channel.id, topic=channel.topic, type_name=schema.name if schema is not None else "",
+        message_encoding=channel.message_encoding, metadata=dict(channel.metadata),
+        schema_encoding=schema.encoding if schema is not None else "",
+        schema_data=schema.data if schema is not None else b"",
+    )
+
+
+def _topic_filter(topics: Iterable[str] | str | None) -> set[str] | None:
+    if topics is None:
+        return None
+    if isinstance(topics, str):
+        topics = [topics]
+    wanted = set()
+    for t in topics:
+        wanted.add(t)
+        wanted.add(t if t.startswith("/") else "/" + t)
+    return wanted
+
+
+def message_type(info: ChannelInfo, path: str | os.PathLike[str] | None = None) -> type:
+    """The rclpy class of a channel's messages; RecordingError if the encoding is not cdr or the type is missing."""
+    if info.message_encoding != MESSAGE_ENCODING:
+        raise RecordingError(f"topic {info.topic!r}: message encoding {info.message_encoding!r}; "
+                             f"only {MESSAGE_ENCODING!r} (ROS 2) can be decoded", path)
+    if not info.type_name:
+        raise RecordingError(f"topic {info.topic!r} has no schema, so its message type is unknown", path)
+    try:
+        return message_class(info.type_name)
+    except RecordingError as err:
+        raise RecordingError(f"topic {info.topic!r}: {err.problem}", path) from None
+
+
+def read_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = None,
+                  report: ReadReport | None = None) -> Iterator[RecordedMessage]:
+    """Yield (topic, type_name, log_time_ns, publish_time_ns, message) for every readable message.
+
+    Works on finalised and on truncated files; at the end, if anything could not be read,
+    logs a warning with the number of unreadable bytes (and fills report, if given).
+    Raises RecordingError for a missing, empty or non-MCAP file and for messages that
+    cannot be decoded (type not installed, not cdr).
+    """
+    recording = McapRecording(path)
+    report = report if report is not None else ReadReport(str(path))
+    yield from recording.messages(topics, report)
+    if not report.complete:
+        LOGGER.warning(report.describe())
+
+
+def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> ReadReport:
+    """Rewrite every readable message of path (truncated or not) into a finalised MCAP file at out_path.
+
+    Schemas, channels (with their metadata), message times and sequence numbers, the
+    header's profile, attachments and metadata records are kept; chunks are zstd. The
+    output is written to a temporary name and renamed, so out_path is either complete or
+    untouched. Returns the report of the pass over path.
+    """
+    from mcap.writer import CompressionType, Writer
+
+    recording = McapRecording(path)
+    src, dst = Path(path).resolve(), Path(out_path).resolve()
+    if src == dst:
+        raise RecordingError("recover() would overwrite its input; give another output path", path)
+    report = ReadReport(str(path))
+    tmp = dst.with_name(dst.name + ".part")
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    schemas: dict[int, Schema] = {}
+    try:
+        with open(tmp, "wb") as f:
+            writer = Writer(f, compression=CompressionType.ZSTD)
+            started = False
+            for record in recording.records(report):
+                if isinstance(record, Header):
+                    writer.start(profile=record.profile, library=f"{record.library} (recovered by gear_dynamics_ros)")
+                    started = True
+                    continue
+                if not started:
+                    writer.start(profile="ros2")
+                    started = True
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel) and record.id not in channel_ids:
+                    sid = 0
+                    if record.schema_id:
+                        if record.schema_id not in schema_ids and record.schema_id in schemas:
+                            s = schemas[record.schema_id]
+                            schema_ids[record.schema_id] = writer.register_schema(s.name, s.encoding, s.data)
+                        sid = schema_ids.get(record.schema_id, 0)
+                    channel_ids[record.id] = writer.register_channel(record.topic, record.message_encoding, sid,
+                                                                     dict(record.metadata))
+                elif isinstance(record, Message):
+                    cid = channel_ids.get(record.channel_id)
+                    if cid is not None:
+                        writer.add_message(cid, record.log_time, record.data, record.publish_time, record.sequence)
+                        report.messages += 1
+                elif isinstance(record, Attachment):
+                    writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type,
+                                          record.data)
+                elif isinstance(record, Metadata):
+                    writer.add_metadata(record.name, dict(record.metadata))
+            if not started:
+                writer.start(profile="ros2")
+            writer.finish()
+        os.replace(tmp, dst)
+    except OSError as err:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise RecordingError(f"cannot write the recovered file {str(dst)!r}: {err.strerror or err}", path) from None
+    return report
+
+
+__all__ = ["ChannelInfo", "McapRecording", "ReadReport", "RecordedMessage", "RecordingError", "Scan",
+           "message_type", "read_messages", "recover"]

@@ -1,0 +1,590 @@
+"""McapRecorder: serialized ROS 2 messages into MCAP files that rosbag2, Foxglove and mcap readers accept.
+
+The files follow the ``ros2`` profile: schema ``pkg/msg/Type`` with encoding ``ros2msg``
+and the rosbag2-style full definition text, message encoding ``cdr``, channel metadata
+``offered_qos_profiles`` (when the QoS is given) and ``topic_type_hash``; chunked
+(zstd, lz4 or uncompressed) with message indexes, and the summary the mcap library writes
+by default (schemas, channels, Statistics, chunk indexes, summary offsets, CRCs).
+
+The records are built with ``mcap.records``; the file layer is this module's own so that
+the state only changes once bytes are on disk:
+
+- every completed chunk is written with ``os.write`` at once (no user-space buffer), so
+  after a SIGKILL everything up to the last complete chunk is in the file, and
+  :func:`gear_dynamics_ros.recording.reader.read_messages` reads it. A chunk is completed
+  when it holds ``chunk_size`` bytes (uncompressed) or spans ``chunk_duration_s`` of log
+  time, and on :meth:`McapRecorder.flush`;
+- a write that fails (disk full, file too large, I/O error) is cut back to the end of the
+  last complete chunk, and the file is finished there if the summary still fits, else left
+  as a truncated but readable file. Nothing raises to the caller: ``last_error`` says what
+  happened, ``healthy`` turns False, further messages are counted as dropped, and
+  :meth:`McapRecorder.retry` starts a new file when the caller wants to try again.
+
+Splitting: before a message is written, a new file is started if the current one has
+reached ``split_size_bytes`` (bytes on disk plus the open chunk, at the file's compression
+ratio so far) or its first message is ``split_duration_s`` or more older, by log time, than
+this one. Every file repeats all schemas and channels; no message is lost or repeated at
+a boundary. Files are ``<directory>/<prefix>_<YYYY_MM_DD-HH_MM_SS>_<n>.mcap`` (n from 0;
+an existing file is never overwritten).
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import struct
+import threading
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Self
+
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    MessageIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+from .errors import RecordingError
+from .schemas import (
+    MESSAGE_ENCODING,
+    SCHEMA_ENCODING,
+    message_definition,
+    offered_qos_profiles,
+    split_type_name,
+    type_hash,
+)
+
+PROFILE = "ros2"
+MAGIC = b"\x89MCAP0\r\n"
+COMPRESSIONS = ("zstd", "lz4", "none")
+try:
+    from mcap import __version__ as _MCAP_VERSION
+except ImportError:  # pragma: no cover
+    _MCAP_VERSION = "unknown"
+LIBRARY = f"gear_dynamics_ros McapRecorder (mcap-python {_MCAP_VERSION} records)"
+
+
+def normalise_topic(topic: str) -> str:
+    """The topic with a leading '/' (pass fully qualified names, e.g. ``subscription.topic_name``)."""
+    if not isinstance(topic, str) or not topic.strip("/"):
+        raise ValueError(f"topic {topic!r}: expected a ROS topic name such as '/mesh_displacement'")
+    return topic if topic.startswith("/") else "/" + topic
+
+
+def _compress(kind: str, data: bytes) -> bytes:
+    if kind == "zstd":
+        import zstandard
+
+        return zstandard.compress(data)
+    if kind == "lz4":
+        import lz4.frame
+
+        return lz4.frame.compress(data)
+    return data
+
+
+class _McapFile:
+    """One MCAP file being written: header, chunks, then the summary. Counts only what is on disk."""
+
+    def __init__(self, path: Path, compression: str):
+        self.path = path
+        self.compression = compression
+        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+        self._fd: int | None = os.open(path, flags, 0o644)
+        self.size = 0  # bytes on disk
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.schema_ids: dict[str, int] = {}  # type name -> id
+        self.channel_ids: dict[str, int] = {}  # topic -> id
+        self._chunk_indexes: list[ChunkIndex] = []
+        self.message_count = 0  # messages on disk
+        self._channel_counts: dict[int, int] = {}
+        self._start_time = 0
+        self._end_time = 0
+        self._raw_bytes = 0  # uncompressed and compressed chunk bytes on disk (for the size estimate)
+        self._compressed_bytes = 0
+        self.first_log_time: int | None = None  # of the first message accepted (on disk or in the open chunk)
+        self._reset_chunk()
+        header = RecordBuilder()
+        header.write(MAGIC)
+        Header(PROFILE, LIBRARY).write(header)
+        try:
+            self._append(header.end())
+        except OSError:
+            self.abort()
+            try:
+                os.unlink(path)  # our own, still empty file
+            except OSError:
+                pass
+            raise
+
+    def _reset_chunk(self) -> None:
+        self._chunk = RecordBuilder()
+        self._chunk_index: dict[int, list[tuple[int, int]]] = {}
+        self.pending_messages = 0
+        self._chunk_start = 0
+        self._chunk_end = 0
+
+    # -------------------------------------------------------------- content
+
+    @property
+    def pending_bytes(self) -> int:
+        return self._chunk.count
+
+    @property
+    def chunk_start_time(self) -> int:
+        return self._chunk_start
+
+    @property
+    def estimated_size(self) -> int:
+        ratio = self._compressed_bytes / self._raw_bytes if self._raw_bytes else 1.0
+        return self.size + int(self._chunk.count * ratio)
+
+    def add_schema(self, name: str, data: bytes) -> int:
+        schema = Schema(id=len(self.schemas) + 1, data=data, encoding=SCHEMA_ENCODING, name=name)
+        self.schemas[schema.id] = schema
+        self.schema_ids[name] = schema.id
+        schema.write(self._chunk)
+        return schema.id
+
+    def add_channel(self, topic: str, schema_id: int, metadata: dict[str, str]) -> int:
+        channel = Channel(id=len(self.channels) + 1, topic=topic, message_encoding=MESSAGE_ENCODING,
+                          metadata=dict(metadata), schema_id=schema_id)
+        self.channels[channel.id] = channel
+        self.channel_ids[topic] = channel.id
+        channel.write(self._chunk)
+        return channel.id
+
+    def add_message(self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes) -> None:
+        offset = self._chunk.count
+        Message(channel_id=channel_id, log_time=log_time, data=data, publish_time=publish_time,
+                sequence=sequence).write(self._chunk)
+        self._chunk_index.setdefault(channel_id, []).append((log_time, offset))
+        if self.pending_messages == 0:
+            self._chunk_start = self._chunk_end = log_time
+        else:
+            self._chunk_start = min(self._chunk_start, log_time)
+            self._chunk_end = max(self._chunk_end, log_time)
+        self.pending_messages += 1
+        if self.first_log_time is None:
+            self.first_log_time = log_time
+
+    # -------------------------------------------------------------- disk
+
+    def _append(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            self.size += n
+            view = view[n:]
+
+    def _append_or_cut(self, data: bytes) -> None:
+        """Append data; if that fails, cut the file back to where it was and re-raise."""
+        good = self.size
+        try:
+            self._append(data)
+        except OSError:
+            try:
+                os.ftruncate(self._fd, good)
+                os.lseek(self._fd, good, os.SEEK_SET)  # the next write goes where the file now ends
+                self.size = good
+            except OSError:
+                pass
+            raise
+
+    def flush_chunk(self) -> None:
+        """Write the open chunk and its message indexes (nothing if it holds no message).
+
+        On OSError the open chunk's messages are gone (pending_messages tells how many
+        there were before the call) and the file ends at the previous chunk.
+        """
+        if self.pending_messages == 0:
+            return
+        raw = self._chunk.end()
+        data = _compress(self.compression, raw)
+        chunk = Chunk(compression="" if self.compression == "none" else self.compression, data=data,
+                      message_end_time=self._chunk_end, message_start_time=self._chunk_start,
+                      uncompressed_crc=zlib.crc32(raw), uncompressed_size=len(raw))
+        out = RecordBuilder()
+        chunk.write(out)
+        chunk_length = out.count
+        start = self.size
+        offsets: dict[int, int] = {}
+        counts: dict[int, int] = {}
+        for channel_id, records in self._chunk_index.items():
+            offsets[channel_id] = start + out.count
+            counts[channel_id] = len(records)
+            MessageIndex(channel_id=channel_id, records=records).write(out)
+        index = ChunkIndex(message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+                           chunk_start_offset=start, chunk_length=chunk_length, message_index_offsets=offsets,
+                           message_index_length=out.count - chunk_length, compression=chunk.compression,
+                           compressed_size=len(data), uncompressed_size=len(raw))
+        n = self.pending_messages
+        chunk_start, chunk_end = self._chunk_start, self._chunk_end
+        self._reset_chunk()
+        self._append_or_cut(out.end())
+        # on disk: count it
+        self._chunk_indexes.append(index)
+        if self.message_count == 0:
+            self._start_time, self._end_time = chunk_start, chunk_end
+        else:
+            self._start_time = min(self._start_time, chunk_start)
+            self._end_time = max(self._end_time, chunk_end)
+        self.message_count += n
+        for channel_id, count in counts.items():
+            self._channel_counts[channel_id] = self._channel_counts.get(channel_id, 0) + count
+        self._raw_bytes += len(raw)
+        self._compressed_bytes += len(data)
+
+    def discard_chunk(self) -> None:
+        self._reset_chunk()
+
+    def finish(self) -> None:
+        """Write the open chunk, DataEnd, the summary, the footer and the closing magic; close."""
+        self.flush_chunk()
+        data_end = RecordBuilder()
+        DataEnd(data_section_crc=0).write(data_end)
+        summary_start = self.size + data_end.count
+        summary = RecordBuilder()
+        groups: list[SummaryOffset] = []
+
+        def group(opcode: Opcode, records: list[Any]) -> None:
+            begin = summary.count
+            for record in records:
+                record.write(summary)
+            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
+                                        group_length=summary.count - begin))
+
+        stats = Statistics(
+            message_count=self.message_count, schema_count=len(self.schemas), channel_count=len(self.channels),
+            attachment_count=0, metadata_count=0, chunk_count=len(self._chunk_indexes),
+            message_start_time=self._start_time, message_end_time=self._end_time,
+            channel_message_counts=dict(self._channel_counts),
+        )
+        group(Opcode.SCHEMA, list(self.schemas.values()))
+        group(Opcode.CHANNEL, list(self.channels.values()))
+        group(Opcode.STATISTICS, [stats])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.METADATA_INDEX, [])
+        summary_offset_start = summary_start + summary.count
+        for offset in groups:
+            offset.write(summary)
+        summary_data = summary.end()
+        crc = zlib.crc32(summary_data)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start), crc)
+        footer = RecordBuilder()
+        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc).write(footer)
+        # DataEnd, summary, footer and magic in one write: all there, or the file ends at its last chunk
+        self._append_or_cut(data_end.end() + summary_data + footer.end() + MAGIC)
+        self.abort()
+
+    def abort(self) -> None:
+        if self._fd is not None:
+            try:
+                os.close(self._fd)
+            except OSError:
+                pass
+            self._fd = None
+
+
+@dataclass
+class _Topic:
+    topic: str
+    type_name: str
+    definition: bytes
+    metadata: dict[str, str]
+    sequence: int = 0
+    written: int = field(default=0)
+
+
+class McapRecorder:
+    """Records serialized ROS 2 messages into MCAP files (see the module notes).
+
+    directory: created if missing. prefix: start of the file names. split_size_bytes,
+    split_duration_s: start a new file at this size (bytes) or span of log time (s);
+    0 = never. compression: "zstd", "lz4" or "none". chunk_size: uncompressed bytes per
+    chunk. chunk_duration_s: a chunk is also completed once it spans this much log time,
+    which bounds what a crash can lose.
+
+    Never raises for I/O problems (see ``last_error``); raises ValueError for invalid
+    arguments and RecordingError from :meth:`add_topic` for a type that is not installed.
+    Thread-safe.
+    """
+
+    def __init__(self, directory: str | os.PathLike[str], prefix: str = "gear_dynamics", split_size_bytes: int = 0,
+                 split_duration_s: float = 0.0, compression: str | None = "zstd", chunk_size: int = 1 << 20,
+                 *, chunk_duration_s: float = 1.0):
+        compression = "none" if compression in (None, "") else str(compression).lower()
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression = {compression!r}: allowed: {', '.join(COMPRESSIONS)}")
+        for name, value in (("split_size_bytes", split_size_bytes), ("split_duration_s", split_duration_s),
+                            ("chunk_duration_s", chunk_duration_s)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+                raise ValueError(f"{name} = {value!r}: allowed: a number >= 0 (0 = off)")
+        if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+            raise ValueError(f"chunk_size = {chunk_size!r}: allowed: an integer >= 1 (bytes)")
+        if not prefix or "/" in prefix or os.sep in prefix:
+            raise ValueError(f"prefix = {prefix!r}: allowed: a non-empty file name prefix without '/'")
+        self._directory = Path(directory)
+        self._prefix = prefix
+        self._split_size = int(split_size_bytes)
+        self._split_ns = round(split_duration_s * 1e9)
+        self._compression = compression
+        self._chunk_size = chunk_size
+        self._chunk_ns = round(chunk_duration_s * 1e9)
+        self._stamp = time.strftime("%Y_%m_%d-%H_%M_%S")
+        self._index = 0
+        self._lock = threading.RLock()
+        self._topics: dict[str, _Topic] = {}
+        self._file: _McapFile | None = None
+        self._files: list[str] = []
+        self._closed_bytes = 0
+        self._written = 0
+        self._dropped = 0
+        self._errors = 0
+        self._last_error: str | None = None
+        self._healthy = True
+        self._closed = False
+        with self._lock:
+            self._open_next()
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def files(self) -> list[str]:
+        """Paths of every file this recorder created, in order (the last may still be open)."""
+        with self._lock:
+            return list(self._files)
+
+    @property
+    def current_file(self) -> str | None:
+        with self._lock:
+            return str(self._file.path) if self._file is not None else None
+
+    @property
+    def messages_written(self) -> int:
+        """Messages accepted into a file (on disk, or in the open chunk that the next flush writes)."""
+        return self._written
+
+    @property
+    def messages_dropped(self) -> int:
+        """Messages refused while not healthy, and those of an open chunk lost in a failed write."""
+        return self._dropped
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes on disk in all files of this recorder."""
+        with self._lock:
+            return self._closed_bytes + (self._file.size if self._file is not None else 0)
+
+    @property
+    def last_error(self) -> str | None:
+        """The most recent I/O error, what it cost and what to do; None if there was none (kept after retry())."""
+        return self._last_error
+
+    @property
+    def error_count(self) -> int:
+        return self._errors
+
+    @property
+    def healthy(self) -> bool:
+        """True while messages are being written; False after an I/O error until a retry() succeeds."""
+        return self._healthy and not self._closed
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    # ------------------------------------------------------------------ topics and messages
+
+    def add_topic(self, topic: str, type_name: str, qos: Any = None) -> None:
+        """Register a topic (fully qualified name) of a message type, with the QoS its publisher offers if known.
+
+        Adding the same topic again with the same type is a no-op (the first QoS stays).
+        """
+        name = normalise_topic(topic)
+        package, namespace, type_ = split_type_name(type_name)
+        full_type = f"{package}/{namespace}/{type_}"
+        with self._lock:
+            known = self._topics.get(name)
+            if known is not None:
+                if known.type_name != full_type:
+                    raise ValueError(f"topic {name!r} was added as {known.type_name}; cannot add it as {full_type}")
+                return
+            metadata: dict[str, str] = {}
+            if qos is not None:
+                metadata["offered_qos_profiles"] = offered_qos_profiles(qos)
+            hash_string = type_hash(full_type)
+            if hash_string:
+                metadata["topic_type_hash"] = hash_string
+            entry = _Topic(name, full_type, message_definition(full_type).encode(), metadata)
+            self._topics[name] = entry
+            if self._file is not None:
+                self._register(self._file, entry)
+
+    def write(self, topic: str, serialized: bytes, log_time_ns: int, publish_time_ns: int) -> bool:
+        """Append one CDR-serialized message; True if it was accepted, False if dropped (not healthy).
+
+        log_time_ns: when it was received (drives playback); publish_time_ns: when it was
+        sent (use log_time_ns if unknown). Raises KeyError for a topic never added.
+        """
+        name = normalise_topic(topic)
+        with self._lock:
+            entry = self._topics.get(name)
+            if entry is None:
+                raise KeyError(f"topic {name!r} was not added; call add_topic({name!r}, type_name) first")
+            if self._closed or not self._healthy or self._file is None:
+                self._dropped += 1
+                return False
+            log_time, publish_time = int(log_time_ns), int(publish_time_ns)
+            f = self._file
+            if f.first_log_time is not None and self._split_due(f, log_time):
+                if not self._rotate():
+                    self._dropped += 1
+                    return False
+                f = self._file
+            entry.sequence = (entry.sequence + 1) & 0xFFFFFFFF
+            f.add_message(f.channel_ids[name], entry.sequence, log_time, publish_time, bytes(serialized))
+            self._written += 1
+            entry.written += 1
+            if f.pending_bytes >= self._chunk_size or (self._chunk_ns and log_time - f.chunk_start_time
+                                                       >= self._chunk_ns):
+                self._flush_chunk(f)
+            return True
+
+    def flush(self) -> None:
+        """Write the open chunk to disk now (makes everything so far survive a crash)."""
+        with self._lock:
+            if self._file is not None and self._healthy:
+                self._flush_chunk(self._file)
+
+    def close(self) -> None:
+        """Finish the current file (chunk, summary, footer). Idempotent; never raises for I/O problems."""
+        with self._lock:
+            if self._closed:
+                return
+            if self._file is not None:
+                self._finish_current()
+            self._closed = True
+
+    def retry(self) -> bool:
+        """After an error, try to start a new file; True if the recorder is healthy again (or still is)."""
+        with self._lock:
+            if self._closed:
+                return False
+            if self._healthy and self._file is not None:
+                return True
+            if self._open_next():
+                self._healthy = True
+                return True
+            return False
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._closed else ("healthy" if self._healthy else f"failed: {self._last_error}")
+        return (f"McapRecorder({str(self._directory)!r}, files={len(self._files)}, "
+                f"messages_written={self._written}, {state})")
+
+    # ------------------------------------------------------------------ internals (lock held)
+
+    def _register(self, f: _McapFile, entry: _Topic) -> None:
+        schema_id = f.schema_ids.get(entry.type_name) or f.add_schema(entry.type_name, entry.definition)
+        f.add_channel(entry.topic, schema_id, entry.metadata)
+
+    def _split_due(self, f: _McapFile, log_time: int) -> bool:
+        if self._split_size and f.estimated_size >= self._split_size:
+            return True
+        return bool(self._split_ns and f.first_log_time is not None and log_time - f.first_log_time >= self._split_ns)
+
+    def _open_next(self) -> bool:
+        path = None
+        try:
+            self._directory.mkdir(parents=True, exist_ok=True)
+            while True:
+                path = self._directory / f"{self._prefix}_{self._stamp}_{self._index}.mcap"
+                self._index += 1
+                try:
+                    f = _McapFile(path, self._compression)
+                    break
+                except FileExistsError:
+                    if self._index > 100_000:
+                        raise
+        except OSError as err:
+            where = path if path is not None else self._directory
+            self._fail(err, f"cannot create a recording file {str(where)!r}", lost=0)
+            return False
+        for entry in self._topics.values():
+            self._register(f, entry)
+        self._file = f
+        self._files.append(str(path))
+        return True
+
+    def _flush_chunk(self, f: _McapFile) -> bool:
+        pending = f.pending_messages
+        try:
+            f.flush_chunk()
+            return True
+        except OSError as err:
+            self._fail(err, f"writing a chunk to {str(f.path)!r}", lost=pending)
+            return False
+
+    def _finish_current(self) -> bool:
+        f = self._file
+        pending = f.pending_messages
+        try:
+            f.finish()
+        except OSError as err:
+            self._fail(err, f"finishing {str(f.path)!r}", lost=pending)
+            return False
+        self._closed_bytes += f.size
+        self._file = None
+        return True
+
+    def _rotate(self) -> bool:
+        return self._finish_current() and self._open_next()
+
+    def _fail(self, err: OSError, during: str, lost: int) -> None:
+        self._errors += 1
+        self._written -= lost
+        self._dropped += lost
+        code = errno.errorcode.get(err.errno, str(err.errno)) if err.errno is not None else type(err).__name__
+        reason = err.strerror or str(err)
+        f = self._file
+        kept = ""
+        if f is not None:
+            # the file already ends at its last complete chunk: finish it there if the summary still fits
+            f.discard_chunk()
+            try:
+                f.finish()
+                kept = f"; {str(f.path)!r} was finished with the {f.message_count} messages on disk"
+            except OSError:
+                f.abort()
+                kept = (f"; {str(f.path)!r} ends after its last complete chunk ({f.message_count} messages) "
+                        "without a summary: read_messages() reads it, recover() finalises it")
+            self._closed_bytes += f.size
+            self._file = None
+        lost_text = f", {lost} messages of the open chunk lost" if lost else ""
+        self._last_error = (f"{during}: {reason} ({code}); recording stopped{lost_text}{kept}; "
+                            "earlier files are intact; retry() starts a new file")
+        self._healthy = False
+
+
+__all__ = ["McapRecorder", "RecordingError", "normalise_topic"]
