@@ -24,6 +24,8 @@ setup(
         "console_scripts": [
             "gear-dynamics = gear_dynamics_ros.cli:main",
             "sim_node = gear_dynamics_ros.nodes.sim_node:main",
+            "replay = gear_dynamics_ros.nodes.replay:main",
+            "analysis_node = gear_dynamics_ros.nodes.analysis_node:main",
         ],
     },
 )

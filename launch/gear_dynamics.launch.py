@@ -12,14 +12,20 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description():
     default_params = os.path.join(get_package_share_directory("gear_dynamics_ros"), "config", "paper.yaml")
     params_file = LaunchConfiguration("params_file")
+    record = ParameterValue(LaunchConfiguration("record"), value_type=bool)
     return LaunchDescription([
         DeclareLaunchArgument("params_file", default_value=default_params,
                               description="ROS 2 parameter file with sim_node and analysis_node blocks"),
+        DeclareLaunchArgument("record", default_value="true",
+                              description="analysis_node records the topics to MCAP (overrides the file's record)"),
         Node(package="gear_dynamics_ros", executable="sim_node", name="sim_node", output="screen",
              parameters=[params_file]),
+        Node(package="gear_dynamics_ros", executable="analysis_node", name="analysis_node", output="screen",
+             parameters=[params_file, {"record": record}]),
     ])

@@ -1,0 +1,807 @@
+"""analysis_node: rolling spectra and motion classification of sim_node's stream, and its MCAP recording.
+
+Wires ROS topics, parameters and timers around
+:class:`~gear_dynamics_ros.analysis.rolling.RollingAnalysis` (all numerics) and
+:class:`~gear_dynamics_ros.recording.writer.McapRecorder` (all file writing).
+
+Subscribes (reliable; serialized, so the recorder writes the bytes as received):
+``mesh_displacement``, ``poincare``, ``mesh_displacement/description`` (transient
+local), ``speed``, ``damping``, ``/diagnostics`` and, while recording only,
+``/clock`` and sim_node's sensor outputs (``messages.SENSOR_UNITS``).
+
+Publishes ``spectrum`` (std_msgs/Float64MultiArray, see :func:`pack_spectrum`),
+``motion`` (std_msgs/String, JSON, latched) and ``/diagnostics`` (statuses
+"analysis_node: motion", "analysis_node: spectrum", "analysis_node: recording",
+"analysis_node: stream").
+
+The windows restart (and report "settling" until they are full again) on a
+``speed`` or ``damping`` message, a new description, a restart of sim_node's
+model (its /diagnostics ``restarts`` count) and a gap in the samples.
+
+Classification runs in a worker thread (the 0-1 test over 4096 points takes
+about 0.5 s); a tick that finds the previous one still running is skipped and
+counted. Recording writes run in a writer thread behind a bounded queue.
+Everything else runs in the executor's thread.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import signal
+import sys
+import threading
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
+
+from ..analysis.rolling import (
+    SETTINGS,
+    SETTINGS_BY_NAME,
+    AnalysisSettings,
+    MotionInput,
+    MotionReport,
+    RollingAnalysis,
+    Spectrum,
+    StreamInfo,
+    classify_motion,
+)
+from ..model.parameters import ParameterError
+from . import messages
+
+NODE_NAME = "analysis_node"
+DIAGNOSTICS_PERIOD_S = 1.0
+RECORD_RETRY_S = 10.0
+#: messages waiting for the writer thread beyond this many bytes are dropped (and reported)
+RECORD_BACKLOG_BYTES = 64 * 1024 * 1024
+SPECTRUM_ROWS_LABEL = "bins"
+FREQUENCY_COLUMN = "frequency_hz"
+SIM_STATUS = "sim_node: simulation"
+
+_TYPES = {
+    "float": ParameterType.PARAMETER_DOUBLE,
+    "int": ParameterType.PARAMETER_INTEGER,
+    "bool": ParameterType.PARAMETER_BOOL,
+    "str": ParameterType.PARAMETER_STRING,
+    "str[]": ParameterType.PARAMETER_STRING_ARRAY,
+}
+_TYPE_NAMES = {v: k for k, v in _TYPES.items()}
+
+#: node (not analysis) parameters: name -> (default, kind, unit, description, low, high, runtime)
+NODE_PARAMETERS: dict[str, tuple[Any, str, str, str, float | None, float | None, bool]] = {
+    "spectrum_rate": (2.0, "float", "Hz", "spectra published per second of wall clock", 0.1, 50.0, True),
+    "classify_rate": (1.0, "float", "Hz", "motion verdicts per second of wall clock", 0.1, 20.0, True),
+    "record": (True, "bool", "", "record the package's topics, the inputs and /diagnostics to MCAP",
+               None, None, True),
+    "record_dir": ("./recordings", "str", "", "directory of the MCAP files (created if missing)", None, None, False),
+    "record_split_size_mb": (0.0, "float", "MB", "start a new file after this many MB (10^6 bytes); 0 = never",
+                             0.0, 1e6, False),
+    "record_split_duration_s": (0.0, "float", "s", "start a new file after this much wall time; 0 = never",
+                                0.0, 1e6, False),
+    "record_compression": ("zstd", "str", "", "chunk compression of the MCAP files: 'zstd' or 'none'",
+                           None, None, False),
+}
+COMPRESSIONS = ("zstd", "none")
+
+#: what sim_node offers (its README): the QoS written as offered_qos_profiles
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DEFAULT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+# ---------------------------------------------------------------------- the spectrum message
+
+
+def pack_spectrum(spectrum: Spectrum) -> Float64MultiArray:
+    """``spectrum``: rows = bins, columns frequency_hz then one PSD column per channel (1/Hz), row-major.
+
+    layout.dim[0] = ("bins", n, n * c), layout.dim[1] = ("frequency_hz,<channel>,...", c, c),
+    data_offset 0: the column names are dim[1]'s label, comma-separated.
+    """
+    table = np.ascontiguousarray(spectrum.table(), dtype=np.float64)
+    n, c = table.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [
+        MultiArrayDimension(label=SPECTRUM_ROWS_LABEL, size=n, stride=n * c),
+        MultiArrayDimension(label=",".join((FREQUENCY_COLUMN, *spectrum.channels)), size=c, stride=c),
+    ]
+    msg.layout.data_offset = 0
+    from array import array
+
+    msg.data = array("d", table.tobytes())
+    return msg
+
+
+def decode_spectrum(msg: Float64MultiArray) -> tuple[list[str], np.ndarray]:
+    """(column names, table (bins, columns)) of a ``spectrum`` message."""
+    dims = msg.layout.dim
+    if len(dims) != 2 or dims[0].label != SPECTRUM_ROWS_LABEL or not dims[1].label.startswith(FREQUENCY_COLUMN):
+        raise ValueError(f"layout {[(d.label, d.size) for d in dims]}: expected [('bins', n), "
+                         f"('{FREQUENCY_COLUMN},<channels>', c)]")
+    columns = dims[1].label.split(",")
+    data = np.frombuffer(msg.data, dtype=np.float64)
+    n, c = dims[0].size, dims[1].size
+    return columns, data[msg.layout.data_offset : msg.layout.data_offset + n * c].reshape(n, c)
+
+
+# ---------------------------------------------------------------------- descriptors
+
+
+def _descriptor(name: str, kind: str, unit: str, text: str, low: float | None, high: float | None,
+                runtime: bool, allowed: str) -> ParameterDescriptor:
+    unit_text = f" [{unit}]" if unit else ""
+    access = "changeable at runtime" if runtime else "read-only at runtime (restart the node to change it)"
+    d = ParameterDescriptor(name=name, type=_TYPES[kind], description=f"{text}{unit_text}; {access}",
+                            additional_constraints=f"allowed: {allowed}", read_only=not runtime)
+    if low is not None and high is not None:
+        if kind == "float":
+            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+        elif kind == "int":
+            d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+    return d
+
+
+def _node_allowed(name: str) -> str:
+    _default, kind, unit, _, low, high, _ = NODE_PARAMETERS[name]
+    if kind == "bool":
+        return "true or false"
+    if name == "record_compression":
+        return " or ".join(repr(c) for c in COMPRESSIONS)
+    if kind == "str":
+        return "a directory path"
+    return f"a float in [{low:g}, {high:g}] {unit}".rstrip()
+
+
+def _clean(value: float) -> str:
+    return repr(float(value)) if math.isfinite(value) else "nan"
+
+
+class _BackgroundWriter:
+    """Feeds a (thread-safe) McapRecorder from its own thread: compression and disk writes do not hold up the
+    callbacks (zstd and os.write release the GIL). Order is kept; the backlog is bounded by bytes."""
+
+    def __init__(self, recorder: Any, max_bytes: int = RECORD_BACKLOG_BYTES) -> None:
+        self.recorder = recorder
+        self._max = max_bytes
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self.backlog_bytes = 0
+        self.dropped = 0  # refused here because the backlog was full
+        self.error: str | None = None  # an exception from write() (the recorder itself never raises for I/O)
+        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
+        self._thread.start()
+
+    def put(self, topic: str, data: bytes, log_ns: int, pub_ns: int) -> bool:
+        with self._lock:
+            if self.backlog_bytes + len(data) > self._max:
+                self.dropped += 1
+                return False
+            self.backlog_bytes += len(data)
+        self._queue.put((topic, data, log_ns, pub_ns))
+        return True
+
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            try:
+                self.recorder.write(*item)
+            except Exception as err:  # noqa: BLE001 - reported by the node; the thread goes on
+                self.error = f"writing {item[0]}: {err!r}"
+            with self._lock:
+                self.backlog_bytes -= len(item[1])
+
+    def close(self) -> None:
+        """Write everything queued, then stop the thread (the recorder stays open)."""
+        self._queue.put(None)
+        self._thread.join()
+
+
+class AnalysisNode(Node):
+    """Rolling spectra and motion verdicts of the live stream; records the topics to MCAP."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        values: dict[str, Any] = {}
+        for spec in SETTINGS:
+            default = list(spec.default) if spec.kind == "str[]" else spec.default
+            desc = _descriptor(spec.name, spec.kind, spec.unit, spec.description, spec.low, spec.high, True,
+                               spec.allowed())
+            values[spec.name] = self.declare_parameter(spec.name, default, desc).value
+        settings = AnalysisSettings().replace(**values)
+        reason = settings.check()
+        if reason:
+            raise ParameterError(reason)
+        self._node: dict[str, Any] = {}
+        for name, (default, kind, unit, text, low, high, runtime) in NODE_PARAMETERS.items():
+            desc = _descriptor(name, kind, unit, text, low, high, runtime, _node_allowed(name))
+            self._node[name] = self.declare_parameter(name, default, desc).value
+        for name in NODE_PARAMETERS:
+            reason = self._check_node_value(name, self._node[name])
+            if reason:
+                raise ParameterError(reason)
+
+        self._analysis = RollingAnalysis(settings)
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="classify")
+        self._job: Future | None = None
+        self._closing = False
+        self._job_started = 0.0
+        self._motion: MotionReport = MotionReport("settling", settings.classify_channel, 0, settings.classify_window)
+        self._spectrum: Spectrum | None = None
+        self._sim_restarts: str | None = None
+        self._refused = 0
+        self._last_refused = "none"
+        self._skipped_classifications = 0
+        self._classify_s = 0.0
+        self._spectrum_s = 0.0
+        self._busy_s = 0.0
+        self._diag_wall, self._diag_cpu, self._diag_busy = time.monotonic(), time.process_time(), 0.0
+        self._stream_error: str | None = None
+
+        # ---- recording state (the recorder is optional: gear_dynamics_ros.recording.writer)
+        self._recorder: Any = None
+        self._writer: _BackgroundWriter | None = None
+        self._record_error: str | None = None
+        self._record_level = DiagnosticStatus.OK
+        self._record_reported: str | None = None  # last error logged (each distinct one once)
+        self._record_bytes_mark = (time.monotonic(), 0)
+        self._record_topics: dict[str, tuple[str, QoSProfile]] = {}
+
+        # ---- topics
+        # 3 s of batches: room to catch up after a stall before KEEP_LAST drops (which shows as a gap)
+        in_data = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300, reliability=ReliabilityPolicy.RELIABLE)
+        self._spectrum_pub = self.create_publisher(Float64MultiArray, "spectrum", DEFAULT_QOS)
+        self._motion_pub = self.create_publisher(String, "motion", LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        analysed = [
+            ("mesh_displacement", Float64MultiArray, in_data, DATA_QOS, self._on_batch),
+            ("poincare", Float64MultiArray, in_data, DATA_QOS, self._on_poincare),
+            ("mesh_displacement/description", String, LATCHED_QOS, LATCHED_QOS, self._on_description),
+            ("speed", Float64, DEFAULT_QOS, DEFAULT_QOS, self._on_speed),
+            ("damping", Float64, DEFAULT_QOS, DEFAULT_QOS, self._on_damping),
+            ("/diagnostics", DiagnosticArray, QoSProfile(depth=100), DEFAULT_QOS, self._on_diagnostics),
+        ]
+        # only recorded (subscribed while recording): /clock and sim_node's optional sensor outputs
+        self._record_only = [("/clock", ClockMsg, DEFAULT_QOS, DEFAULT_QOS, None)] + [
+            (name, Float64MultiArray, in_data, DATA_QOS, None) for name in getattr(messages, "SENSOR_UNITS", {})]
+        self._subs = [self._subscribe(*entry) for entry in analysed]
+        self._record_subs: list[Any] = []
+        for topic, msg_type, _, offered, _ in self._record_only:
+            self._record_topics[self.resolve_topic_name(topic)] = (_type_name(msg_type), offered)
+        self._record_topics[self._spectrum_pub.topic_name] = (_type_name(Float64MultiArray), DEFAULT_QOS)
+        self._record_topics[self._motion_pub.topic_name] = (_type_name(String), LATCHED_QOS)
+        self._classified = self.create_guard_condition(self._on_classified)
+
+        self.add_pre_set_parameters_callback(self._before_set)
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._after_set)
+
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._spectrum_timer = self.create_timer(1.0 / self._node["spectrum_rate"], self._on_spectrum_tick,
+                                                 clock=self._steady)
+        self._classify_timer = self.create_timer(1.0 / self._node["classify_rate"], self._on_classify_tick,
+                                                 clock=self._steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+        self.create_timer(RECORD_RETRY_S, self._retry_recording, clock=self._steady)
+        if self._node["record"]:
+            self._start_recording()
+        self.get_logger().info(
+            f"analysing {list(settings.spectrum_channels)} (Welch {settings.welch_length} samples, "
+            f"{settings.spectrum_window_s:g} s) and the Poincare section of {settings.classify_channel} "
+            f"({settings.classify_window} events); recording "
+            + (f"to {self._node['record_dir']}" if self._node["record"] else "off")
+        )
+
+    # ------------------------------------------------------------------ inputs
+
+    def _subscribe(self, topic: str, msg_type: type, qos: QoSProfile, offered: QoSProfile, handler):
+        """A serialized (raw) subscription whose bytes are recorded as received, then analysed (if handler)."""
+        name = self.resolve_topic_name(topic)
+        self._record_topics[name] = (_type_name(msg_type), offered)
+        return self.create_subscription(msg_type, topic, self._receiver(name, msg_type, handler), qos, raw=True)
+
+    def _receiver(self, name: str, msg_type: type, handler):
+        """The raw callback of a topic: record the bytes as received, then deserialize once for the analysis."""
+
+        def receive(data: bytes, info: dict) -> None:
+            start = time.perf_counter()
+            self._record(name, data, info)
+            if handler is not None:
+                try:
+                    handler(deserialize_message(data, msg_type))
+                except ValueError as err:  # a message of an unexpected layout: report, go on
+                    self._stream_error = f"{name}: {err}"
+            self._busy_s += time.perf_counter() - start
+
+        return receive
+
+    def _on_batch(self, msg: Float64MultiArray) -> None:
+        t, x, _ = messages.decode_batch(msg)
+        gap = self._analysis.add_batch(t, x)
+        if gap:
+            self.get_logger().warn(f"mesh_displacement: gap at {gap} ({self._analysis.gaps} in all); windows restart")
+
+    def _on_poincare(self, msg: Float64MultiArray) -> None:
+        t, _, x, _ = messages.decode_poincare(msg)
+        self._analysis.add_events(t, x)
+
+    def _on_description(self, msg: String) -> None:
+        try:
+            info = StreamInfo.from_description(messages.decode_description(msg))
+        except (ValueError, json.JSONDecodeError) as err:
+            self._stream_error = f"mesh_displacement/description: {err}"
+            self.get_logger().error(self._stream_error)
+            return
+        self._stream_error = None
+        self._analysis.set_stream(info, "new stream description (operating point or stream changed)")
+        reason = self._analysis.settings.check(info.channels, info.sample_rate)
+        if reason:
+            self.get_logger().error(f"the configured analysis does not fit the stream: {reason}")
+        self._restart_outputs()
+
+    def _on_speed(self, msg: Float64) -> None:
+        self._operating_point_changed(f"speed message {msg.data!r} rad/s")
+
+    def _on_damping(self, msg: Float64) -> None:
+        self._operating_point_changed(f"damping message xi = {msg.data!r}")
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name != SIM_STATUS:
+                continue
+            restarts = next((kv.value for kv in status.values if kv.key == "restarts"), None)
+            if self._sim_restarts is not None and restarts is not None and restarts != self._sim_restarts:
+                self._operating_point_changed(f"sim_node restarted its model (restarts = {restarts})")
+            self._sim_restarts = restarts
+
+    def _operating_point_changed(self, reason: str) -> None:
+        self._analysis.reset(reason)
+        self._restart_outputs()
+
+    def _restart_outputs(self) -> None:
+        self._spectrum = None
+        self._motion = MotionReport("settling", self._analysis.settings.classify_channel, 0,
+                                    self._analysis.settings.classify_window)
+
+    # ------------------------------------------------------------------ outputs
+
+    def _on_spectrum_tick(self) -> None:
+        start = time.perf_counter()
+        spectrum = self._analysis.spectrum()
+        if spectrum is not None:
+            self._spectrum = spectrum
+            self._publish(self._spectrum_pub, pack_spectrum(spectrum))
+        self._spectrum_s = time.perf_counter() - start
+        self._busy_s += self._spectrum_s
+
+    def _on_classify_tick(self) -> None:
+        if self._job is not None:
+            self._skipped_classifications += 1
+            return
+        inp = self._analysis.motion_input()
+        if isinstance(inp, MotionReport):  # settling
+            self._motion = inp
+            self._publish_motion(inp)
+            return
+        self._job_started = time.perf_counter()
+        self._job = self._pool.submit(classify_motion, inp, self._analysis.settings.classify_window)
+        self._job.add_done_callback(self._wake)
+        self._job_input = inp
+
+    def _wake(self, _job: Future) -> None:
+        """Worker thread: hand the result to the executor's thread (guard conditions are thread-safe)."""
+        if not self._closing:
+            self._classified.trigger()
+
+    def _on_classified(self) -> None:
+        job, self._job = self._job, None
+        if job is None:
+            return
+        self._classify_s = time.perf_counter() - self._job_started
+        try:
+            report, _ = job.result()
+        except Exception as err:  # noqa: BLE001 - a numerical failure must not end the node
+            self.get_logger().error(f"motion classification failed: {err!r}")
+            return
+        inp: MotionInput = self._job_input
+        if inp.generation != self._analysis.generation:
+            return  # the windows restarted meanwhile: the verdict is of a past operating point
+        self._motion = report
+        self._publish_motion(report)
+
+    def _publish_motion(self, report: MotionReport) -> None:
+        doc = report.as_dict()
+        stream = self._analysis.stream
+        if stream is not None:
+            doc["xi"] = stream.parameters.get("xi")
+            doc["omega_m"] = stream.parameters.get("omega_m")
+            doc["input_speed_rad_s"] = stream.parameters.get("input_speed")
+        self._publish(self._motion_pub, String(data=json.dumps(doc)))
+
+    def _publish(self, publisher, msg: Any) -> None:
+        """Publish; while recording, serialize once and both publish and record those bytes."""
+        if self._recorder is None:
+            publisher.publish(msg)
+            return
+        data = serialize_message(msg)
+        publisher.publish(data)
+        now = time.time_ns()
+        self._record(publisher.topic_name, data, {"received_timestamp": now, "source_timestamp": now})
+
+    # ------------------------------------------------------------------ recording
+
+    def _start_recording(self) -> None:
+        try:
+            from ..recording.writer import McapRecorder
+        except ImportError as err:
+            self._set_record_error(DiagnosticStatus.WARN, f"recorder not available (recording.writer: {err})")
+            return
+        n = self._node
+        try:
+            recorder = McapRecorder(
+                n["record_dir"], prefix="gear_dynamics", split_size_bytes=round(n["record_split_size_mb"] * 1e6),
+                split_duration_s=float(n["record_split_duration_s"]), compression=n["record_compression"],
+            )
+            for topic, (type_name, qos) in self._record_topics.items():
+                recorder.add_topic(topic, type_name, qos=qos)
+        except Exception as err:  # noqa: BLE001 - unwritable directory, disk full: report, retry, analysis goes on
+            self._set_record_error(DiagnosticStatus.ERROR, f"cannot record to {n['record_dir']!r}: {err}")
+            return
+        self._recorder = recorder
+        self._writer = _BackgroundWriter(recorder)
+        self._record_bytes_mark = (time.monotonic(), 0)
+        if not self._record_subs:
+            self._record_subs = [self._subscribe(*entry) for entry in self._record_only]
+        if recorder.healthy:
+            self._record_ok()
+        else:
+            self._set_record_error(DiagnosticStatus.ERROR, recorder.last_error or "recorder not healthy")
+        self.get_logger().info(f"recording to {n['record_dir']!r} ({n['record_compression']})")
+
+    def _record(self, topic: str, data: bytes, info: dict) -> None:
+        writer = self._writer
+        if writer is None:
+            return
+        log_ns = info.get("received_timestamp") or time.time_ns()
+        pub_ns = info.get("source_timestamp") or log_ns
+        if not writer.put(topic, data, log_ns, pub_ns) and self._record_level == DiagnosticStatus.OK:
+            self._set_record_error(DiagnosticStatus.WARN, f"the disk does not keep up: more than "
+                                   f"{RECORD_BACKLOG_BYTES / 1e6:.0f} MB waiting, messages dropped")
+        if self._record_level != DiagnosticStatus.ERROR:
+            if not writer.recorder.healthy:
+                self._set_record_error(DiagnosticStatus.ERROR, writer.recorder.last_error or "recorder not healthy")
+            elif writer.error:
+                self._set_record_error(DiagnosticStatus.ERROR, writer.error)
+
+    def _set_record_error(self, level: bytes, text: str) -> None:
+        self._record_level, self._record_error = level, text
+        if text != self._record_reported:
+            self._record_reported = text
+            log = self.get_logger().error if level == DiagnosticStatus.ERROR else self.get_logger().warn
+            log(f"recording: {text}" + ("; retrying every 10 s, analysis goes on" if level == DiagnosticStatus.ERROR
+                                         else ""))
+
+    def _record_ok(self) -> None:
+        if self._record_level == DiagnosticStatus.ERROR and self._record_reported:
+            self.get_logger().info("recording: writing again")
+        self._record_level, self._record_error, self._record_reported = DiagnosticStatus.OK, None, None
+
+    def _retry_recording(self) -> None:
+        if not self._node["record"] or self._record_level != DiagnosticStatus.ERROR:
+            return
+        if self._recorder is None:
+            self._start_recording()
+            return
+        try:
+            self._recorder.retry()
+        except Exception as err:  # noqa: BLE001
+            self._set_record_error(DiagnosticStatus.ERROR, str(err) or repr(err))
+            return
+        if self._recorder.healthy:
+            if self._writer is not None:
+                self._writer.error = None
+            self._record_ok()
+        else:
+            self._set_record_error(DiagnosticStatus.ERROR, self._recorder.last_error or "recorder not healthy")
+
+    def stop_recording(self) -> None:
+        """Write what is queued and close (finalise) the recording; safe to call twice."""
+        recorder, writer = self._recorder, self._writer
+        self._recorder = self._writer = None
+        for sub in self._record_subs:
+            self.destroy_subscription(sub)
+        self._record_subs = []
+        if writer is not None:
+            writer.close()
+        if recorder is None:
+            return
+        try:
+            recorder.close()
+        except Exception as err:  # noqa: BLE001
+            self.get_logger().error(f"recording: closing failed: {err}")
+            return
+        files = list(getattr(recorder, "files", []))
+        self.get_logger().info(f"recording closed: {recorder.messages_written} messages in "
+                               f"{', '.join(map(str, files)) or 'no file'}")
+
+    def close(self) -> None:
+        """Stop the worker and finalise the recording (before destroy_node)."""
+        self._closing = True
+        self._pool.shutdown(wait=True, cancel_futures=True)  # a running classification ends within a second
+        self.stop_recording()
+
+    # ------------------------------------------------------------------ parameters
+
+    def _check_node_value(self, name: str, value: Any) -> str | None:
+        _, kind, unit, _, low, high, _ = NODE_PARAMETERS[name]
+        if kind == "bool":
+            return None if isinstance(value, bool) else f"{name} = {value!r}: allowed: true or false"
+        if name == "record_compression":
+            return None if value in COMPRESSIONS else f"{name} = {value!r}: allowed: {_node_allowed(name)}"
+        if kind == "str":
+            return None if isinstance(value, str) and value else f"{name} = {value!r}: allowed: {_node_allowed(name)}"
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return f"{name} = {value!r}: allowed: {_node_allowed(name)}"
+        if not low <= value <= high:
+            return f"{name} = {value!r} {unit}: out of range; allowed: {_node_allowed(name)}"
+        return None
+
+    def _validate(self, params: list[Parameter]) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
+        """(reason for refusal or None, analysis changes, node-parameter changes), without side effects."""
+        analysis: dict[str, Any] = {}
+        node: dict[str, Any] = {}
+        for p in params:
+            name = p.name
+            if name not in SETTINGS_BY_NAME and name not in NODE_PARAMETERS:
+                continue  # rclpy's own (use_sim_time, ...)
+            if self.describe_parameter(name).read_only:
+                return (f"{name} is read-only at runtime (it fixes the recording's files); restart the node "
+                        "with the new value"), {}, {}
+            expected = self.describe_parameter(name).type
+            if p.type_.value != expected:
+                return f"{name} = {p.value!r}: wrong type {p.type_.name}; allowed: {_TYPE_NAMES.get(expected)}", {}, {}
+            if name in SETTINGS_BY_NAME:
+                analysis[name] = list(p.value) if SETTINGS_BY_NAME[name].kind == "str[]" else p.value
+            else:
+                reason = self._check_node_value(name, p.value)
+                if reason:
+                    return reason, {}, {}
+                node[name] = p.value
+        if analysis:
+            new = self._analysis.settings.replace(**analysis)
+            stream = self._analysis.stream
+            reason = new.check(stream.channels if stream else None, stream.sample_rate if stream else None)
+            if reason:
+                return reason, {}, {}
+        return None, analysis, node
+
+    def _before_set(self, params: list[Parameter]) -> list[Parameter]:
+        # runs before rclpy's own range and read-only checks, so every refusal is recorded
+        reason = self._validate(params)[0]
+        if reason:
+            self._refused += 1
+            self._last_refused = f"parameter change {[p.name for p in params]}: {reason}"
+            self.get_logger().warn(f"refused {self._last_refused}")
+        return params
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        reason, analysis, node = self._validate(params)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        if analysis:
+            self._analysis.configure(self._analysis.settings.replace(**analysis))
+            self._restart_outputs()
+        self._node.update(node)
+        return SetParametersResult(successful=True)
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        names = {p.name for p in params}
+        if "spectrum_rate" in names:
+            self._spectrum_timer.cancel()
+            self.destroy_timer(self._spectrum_timer)
+            self._spectrum_timer = self.create_timer(1.0 / self._node["spectrum_rate"], self._on_spectrum_tick,
+                                                     clock=self._steady)
+        if "classify_rate" in names:
+            self._classify_timer.cancel()
+            self.destroy_timer(self._classify_timer)
+            self._classify_timer = self.create_timer(1.0 / self._node["classify_rate"], self._on_classify_tick,
+                                                     clock=self._steady)
+        if "record" in names:
+            if self._node["record"] and self._recorder is None:
+                self._start_recording()
+            elif not self._node["record"]:
+                self.stop_recording()
+                self._record_ok()
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def _publish_diagnostics(self) -> None:
+        now, cpu = time.monotonic(), time.process_time()
+        wall = max(now - self._diag_wall, 1e-9)
+        cpu_share = (cpu - self._diag_cpu) / wall
+        busy = (self._busy_s - self._diag_busy) / wall
+        self._diag_wall, self._diag_cpu, self._diag_busy = now, cpu, self._busy_s
+        statuses = [self._motion_status(), self._spectrum_status(), self._recording_status(now),
+                    self._stream_status(cpu_share, busy)]
+        array = DiagnosticArray(status=statuses)
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)  # recorded by the /diagnostics subscription, like everyone's
+
+    def _status(self, what: str, level: bytes, message: str, values: dict[str, str]) -> DiagnosticStatus:
+        return DiagnosticStatus(level=level, name=f"{self.get_name()}: {what}", message=message,
+                                hardware_id="gear_dynamics_ros",
+                                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+    def _waiting(self) -> str | None:
+        a = self._analysis
+        if self._stream_error:
+            return self._stream_error
+        if a.stream is None:
+            return "waiting for mesh_displacement/description"
+        if a.channel_error:
+            return a.channel_error
+        if a.state == "waiting":
+            return "waiting for mesh_displacement"
+        return None
+
+    def _motion_status(self) -> DiagnosticStatus:
+        m = self._motion
+        values = {k: ("" if v is None else v) for k, v in m.as_dict().items()}
+        values["classify_s"] = f"{self._classify_s:.4f}"
+        values["skipped_classifications"] = self._skipped_classifications
+        waiting = self._waiting()
+        if waiting:
+            level = DiagnosticStatus.ERROR if (self._analysis.channel_error or self._stream_error) else \
+                DiagnosticStatus.STALE
+            return self._status("motion", level, waiting, values)
+        if m.settling:
+            return self._status("motion", DiagnosticStatus.OK,
+                                f"settling: {m.window} of {m.window_needed} Poincare events since "
+                                f"{self._analysis.last_reset}", values)
+        level = DiagnosticStatus.OK if m.label.startswith("period-") else DiagnosticStatus.WARN
+        k = "n/a" if m.zero_one_k is None or not math.isfinite(m.zero_one_k) else f"{m.zero_one_k:.3f}"
+        return self._status("motion", level, f"{m.label} ({m.distinct_points} distinct points, 0-1 K {k})", values)
+
+    def _spectrum_status(self) -> DiagnosticStatus:
+        a = self._analysis
+        s = self._spectrum
+        mesh = a.mesh_hz
+        values: dict[str, Any] = {
+            "f_m1_hz": _clean(mesh[0]) if len(mesh) > 0 else "nan",
+            "f_m2_hz": _clean(mesh[1]) if len(mesh) > 1 else "nan",
+            "channels": ",".join(a.settings.spectrum_channels),
+            "welch_length": a.settings.welch_length, "welch_overlap": a.settings.welch_overlap,
+            "spectrum_window_s": a.settings.spectrum_window_s, "window_fill": f"{a.spectrum_fill():.3f}",
+            "compute_s": f"{self._spectrum_s:.4f}",
+        }
+        waiting = self._waiting()
+        if waiting:
+            level = DiagnosticStatus.ERROR if (a.channel_error or self._stream_error) else DiagnosticStatus.STALE
+            return self._status("spectrum", level, waiting, values)
+        if s is None:
+            return self._status("spectrum", DiagnosticStatus.OK,
+                                f"settling: window {a.spectrum_fill():.0%} full since {a.last_reset}", values)
+        values.update(bin_hz=_clean(s.bin_hz), t_first=repr(s.t_first), t_last=repr(s.t_last), segments=s.segments)
+        parts = []
+        for channel, peaks in s.peaks.items():
+            for i, p in enumerate(peaks, start=1):
+                key = f"{channel}_peak{i}"
+                values[f"{key}_hz"] = _clean(p.frequency_hz)
+                values[f"{key}_order_m1"] = _clean(p.order_m1)
+                values[f"{key}_order_m2"] = _clean(p.order_m2)
+                values[f"{key}_psd"] = _clean(p.psd)
+            if peaks:
+                p = peaks[0]
+                order = f", {p.order_m1:.3f} f_m1" if math.isfinite(p.order_m1) else ""
+                parts.append(f"{channel}: {p.frequency_hz:.1f} Hz{order}")
+        return self._status("spectrum", DiagnosticStatus.OK, "dominant peak " + "; ".join(parts), values)
+
+    def _recording_status(self, now: float) -> DiagnosticStatus:
+        a, n, rec, writer = self._analysis, self._node, self._recorder, self._writer
+        if writer is not None and self._record_level == DiagnosticStatus.WARN and \
+                writer.backlog_bytes < RECORD_BACKLOG_BYTES / 2:
+            self._record_ok()  # the writer caught up
+        values: dict[str, Any] = {"record": str(n["record"]).lower(), "directory": n["record_dir"],
+                                  "compression": n["record_compression"], "gaps": a.gaps,
+                                  "missing_samples": a.missing_samples, "last_error": self._record_error or "none"}
+        if rec is not None and writer is not None:
+            files = list(rec.files)
+            written = int(rec.bytes_written)
+            t0, b0 = self._record_bytes_mark
+            rate = (written - b0) / 1e6 / max(now - t0, 1e-9) * 60.0
+            self._record_bytes_mark = (now, written)
+            values.update(file=str(files[-1]) if files else "none", files=len(files),
+                          messages=int(rec.messages_written), bytes=written, mb_per_min=f"{rate:.2f}",
+                          dropped_messages=int(getattr(rec, "messages_dropped", 0)) + writer.dropped,
+                          backlog_mb=f"{writer.backlog_bytes / 1e6:.1f}")
+        if not n["record"]:
+            return self._status("recording", DiagnosticStatus.OK, f"recording off; {a.gaps} gaps in the input",
+                                values)
+        if self._record_error:
+            return self._status("recording", self._record_level, self._record_error, values)
+        return self._status("recording", DiagnosticStatus.OK,
+                            f"recording {values.get('file', '')}, {values.get('mb_per_min', '0')} MB/min, "
+                            f"{a.gaps} gaps", values)
+
+    def _stream_status(self, cpu_share: float, busy: float) -> DiagnosticStatus:
+        a = self._analysis
+        info = a.stream
+        values = {
+            "state": a.state, "sample_rate_hz": repr(info.sample_rate) if info else "n/a",
+            "input_speed_rad_s": repr(info.input_speed) if info else "n/a",
+            "xi": repr(info.parameters.get("xi")) if info else "n/a",
+            "batches": a.batches, "poincare_events": a.events_received, "gaps": a.gaps,
+            "missing_samples": a.missing_samples, "resets": a.resets, "last_reset": a.last_reset,
+            "refused_parameters": self._refused, "last_refused_parameter": self._last_refused,
+            "process_cpu_share": f"{cpu_share:.4f}", "callback_share": f"{busy:.4f}",
+        }
+        waiting = self._waiting()
+        level = DiagnosticStatus.OK
+        if waiting:
+            level = DiagnosticStatus.ERROR if (a.channel_error or self._stream_error) else DiagnosticStatus.STALE
+        message = waiting or f"{a.state}; {a.gaps} gaps, {a.resets} window restarts"
+        return self._status("stream", level, message, values)
+
+
+def _type_name(msg_type: type) -> str:
+    """'std_msgs/msg/Float64MultiArray' of a message class."""
+    module = msg_type.__module__.split(".")[0]
+    return f"{module}/msg/{msg_type.__name__}"
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT or SIGTERM (or an external shutdown); the recording is finalised first."""
+    stop: dict[str, int | None] = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signum
+
+    # as in sim_node: the handlers only set a flag; the loop ends between two callbacks
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    status = 0
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = AnalysisNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while stop["signal"] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, InvalidParameterTypeException, InvalidParameterValueException) as err:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"invalid parameters: {err}")
+        status = 1
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""Helpers for the analysis_node tests: sim_node and analysis_node in subprocesses, a probe in the test process.
+
+Reuses tests.nodes.conftest (isolated random ROS_DOMAIN_ID, localhost discovery,
+fast-discovery Fast DDS profile, ROS_LOG_DIR under tmp_path, waits for matching).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.nodes.conftest import MATCH_TIMEOUT_S, ROOT, Probe, SimProcess, ros_env  # noqa: F401 (fixture)
+
+
+class AnalysisProcess(SimProcess):
+    """analysis_node started with ``python -m`` and config/paper.yaml, stdout/stderr to files."""
+
+    def __init__(self, env: dict[str, str], logs: Path, args: list[str]):
+        self.stdout_path, self.stderr_path = logs / "analysis_node.stdout", logs / "analysis_node.stderr"
+        cmd = [sys.executable, "-m", "gear_dynamics_ros.nodes.analysis_node", "--ros-args", "--params-file",
+               "config/paper.yaml", *args]
+        with open(self.stdout_path, "wb") as out, open(self.stderr_path, "wb") as err:
+            self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=err)
+
+
+class AnalysisProbe(Probe):
+    """The sim_node probe, plus the analysis node's spectrum, motion and /diagnostics statuses."""
+
+    def __init__(self, domain_id: int):
+        super().__init__(domain_id)
+        self.spectra: list[tuple[list[str], Any, float]] = []  # (columns, table, receipt time)
+        self.motion: list[dict[str, Any]] = []
+        self.analysis_diagnostics: list[dict[str, dict[str, Any]]] = []
+        self.procs: list[SimProcess] = []
+
+    def subscribe_analysis(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64MultiArray, String
+
+        from gear_dynamics_ros.nodes.analysis_node import decode_spectrum
+
+        def on_spectrum(msg):
+            columns, table = decode_spectrum(msg)
+            self.spectra.append((columns, table.copy(), time.monotonic()))
+
+        def on_diag(msg):
+            statuses = {}
+            for status in msg.status:
+                if status.name.startswith("analysis_node"):
+                    d = {kv.key: kv.value for kv in status.values}
+                    d["level"], d["message"] = status.level, status.message
+                    statuses[status.name.split(": ", 1)[1]] = d
+            if statuses:
+                self.analysis_diagnostics.append(statuses)
+
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node = self.node
+        self.subs["spectrum"] = node.create_subscription(Float64MultiArray, "/spectrum", on_spectrum, 10)
+        self.subs["motion"] = node.create_subscription(
+            String, "/motion", lambda m: self.motion.append(json.loads(m.data)), latched)
+        self.subs["analysis_diagnostics"] = node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+
+    def until(self, predicate, timeout: float, what: str):
+        """spin_until, failing early (with its stderr) if any started process exited."""
+        deadline = time.monotonic() + timeout
+        while True:
+            result = predicate()
+            if result:
+                return result
+            for proc in self.procs:
+                if not proc.alive():
+                    raise AssertionError(f"{proc.stderr_path.stem} exited ({proc.proc.returncode}) while waiting "
+                                         f"for {what}:\n{proc.stderr()[-3000:]}")
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def verdict(self, after: int = 0, timeout: float = 30.0, where=lambda m: True) -> dict[str, Any]:
+        """The first motion verdict (not 'settling') after the first `after` received for which where() holds."""
+        return self.until(lambda: next((m for m in self.motion[after:] if m["label"] != "settling" and where(m)),
+                                       None), timeout, "a motion verdict")
+
+    def status(self, name: str, predicate=lambda d: True, timeout: float = 15.0) -> dict[str, Any]:
+        start = len(self.analysis_diagnostics)
+        return self.until(lambda: next((d[name] for d in self.analysis_diagnostics[start:]
+                                        if name in d and predicate(d[name])), None), timeout,
+                          f"analysis_node's {name!r} status")
+
+    def set_parameters(self, *params) -> list[Any]:
+        from rcl_interfaces.srv import SetParameters
+
+        client = self.node.create_client(SetParameters, "/analysis_node/set_parameters")
+        self.until(client.service_is_ready, MATCH_TIMEOUT_S, "/analysis_node/set_parameters")
+        future = client.call_async(SetParameters.Request(parameters=list(params)))
+        self.until(future.done, 15, "the set_parameters response")
+        return future.result().results
+
+
+@pytest.fixture
+def nodes(ros_env):  # noqa: F811 (the imported fixture)
+    """nodes(sim_args, analysis_args) -> (sim, analysis, probe); all cleaned up after the test."""
+    started: list[Any] = []
+
+    def start(sim_args=(), analysis_args=()) -> tuple[SimProcess, AnalysisProcess, AnalysisProbe]:
+        probe = AnalysisProbe(ros_env["domain"])
+        started.append(probe)
+        probe.subscribe()
+        probe.subscribe_analysis()
+        sim = SimProcess(ros_env["env"], ros_env["logs"], list(sim_args))
+        started.append(sim)
+        analysis = AnalysisProcess(ros_env["env"], ros_env["logs"], list(analysis_args))
+        started.append(analysis)
+        probe.procs = [sim, analysis]
+        return sim, analysis, probe
+
+    yield start
+    for thing in reversed(started):
+        if isinstance(thing, SimProcess):
+            thing.kill()
+        else:
+            thing.close()
