@@ -321,7 +321,7 @@ def cmd_regime_map(args: argparse.Namespace) -> int:
 def cmd_live(args: argparse.Namespace) -> int:
     from .nodes.live import run_live
 
-    return run_live(args.config, args.seconds, args.record_dir, args.set)
+    return run_live(args.config, args.seconds, args.record_dir, args.set, args.json)
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -413,9 +413,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     live = sub.add_parser("live", help="run sim_node and analysis_node for a while, record to MCAP, summarise")
     live.add_argument("--config", help="ROS 2 parameter file for both nodes (default: the paper preset)")
-    live.add_argument("--seconds", type=float, default=5.0, help="wall-clock seconds to run")
+    live.add_argument("--seconds", type=float, default=3.0,
+                      help="wall-clock seconds to run after a 5 s start-up allowance")
     live.add_argument("--record-dir", default="recordings", help="where the MCAP files go")
     live.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a sim_node parameter")
+    live.add_argument("--json", action="store_true", help="print the summary as JSON")
     live.set_defaults(func=cmd_live)
 
     cls = sub.add_parser("classify", help="print the motion class as one JSON object")

@@ -73,7 +73,7 @@ def summarise_recording(path: Path) -> dict:
     return summary
 
 
-def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str]) -> int:
+def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str], as_json: bool = False) -> int:
     if not seconds > 0:
         raise ParameterError(f"--seconds = {seconds!r}: allowed: > 0")
     params = Path(params_file) if params_file else default_preset_path("paper")
@@ -118,5 +118,19 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
         print(f"gear-dynamics live: no recording was written (exit codes {codes}); logs in {logs}", file=sys.stderr)
         return 1
     summary = {"exit_codes": codes, "recordings": [summarise_recording(p) for p in new]}
-    print(json.dumps(summary, indent=2))
+    if as_json:
+        print(json.dumps(summary, indent=2))
+    else:
+        for rec in summary["recordings"]:
+            print(f"  recording   {rec['file']} ({rec['size_mb']:.1f} MB)")
+            print("  messages    " + ", ".join(f"{k.lstrip('/')} {v}" for k, v in sorted(rec["messages"].items())))
+            print(f"  stream      {rec['samples']} samples = {rec['simulated_span_s']} s simulated, "
+                  f"{rec['sample_gaps']} gaps")
+            m = rec.get("motion") or {}
+            if m:
+                print(f"  motion      {m.get('label')} (last {m.get('window')} Poincare events of {m.get('channel')}, "
+                      f"0-1 K {m.get('zero_one_k', float('nan')):.2f}, {m.get('distinct_points')} distinct points)")
+            if "spectrum_peak_hz" in rec:
+                print(f"  spectrum    dominant line {rec['spectrum_peak_hz']:.1f} Hz")
+        print("  exit codes  " + ", ".join(f"{k} {v}" for k, v in codes.items()))
     return 0 if all(c == 0 for c in codes.values()) else 1

@@ -9,9 +9,12 @@ def main() -> None:
     from ..model.parameters import default_preset_path, load_parameters
     from .stepper import MeshStepper
 
+    from ..sensor.accelerometer import AccelerometerSpec
+    from ..sensor.chain import SensorChain
+
     start = time.perf_counter()
     stepper = MeshStepper(load_parameters([default_preset_path("paper")]))
-    stepper.advance(2)
+    SensorChain(stepper, AccelerometerSpec()).process(stepper.advance(2))
     print(f"numba kernels ready in {time.perf_counter() - start:.1f} s")
 
 
