@@ -43,7 +43,6 @@ def test_recording_holds_every_published_batch_and_replays(nodes, tmp_path, ros_
 
     record = tmp_path / "rec"
     sim, analysis, probe = nodes(analysis_args=["-p", f"record_dir:={record}"])
-    raw = []
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
