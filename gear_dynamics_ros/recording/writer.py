@@ -83,11 +83,22 @@ def normalise_topic(topic: str) -> str:
     return topic if topic.startswith("/") else "/" + topic
 
 
+#: zstd level 1: on these streams of doubles level 3 saves about 1 % more bytes for about twice the CPU
+ZSTD_LEVEL = 1
+_zstd_compressors: dict[int, object] = {}
+
+
 def _compress(kind: str, data: bytes) -> bytes:
     if kind == "zstd":
+        import threading
+
         import zstandard
 
-        return zstandard.compress(data)
+        key = threading.get_ident()  # ZstdCompressor objects are not shared across threads
+        comp = _zstd_compressors.get(key)
+        if comp is None:
+            comp = _zstd_compressors[key] = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+        return comp.compress(data)
     if kind == "lz4":
         import lz4.frame
 
