@@ -29,7 +29,6 @@ from __future__ import annotations
 import json
 import math
 import queue
-import signal
 import sys
 import threading
 import time
@@ -37,7 +36,6 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -47,13 +45,10 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
@@ -70,6 +65,7 @@ from ..analysis.rolling import (
 )
 from ..model.parameters import ParameterError
 from . import messages
+from .spin import run_until_signal
 
 NODE_NAME = "analysis_node"
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -770,38 +766,13 @@ def _type_name(msg_type: type) -> str:
     return f"{module}/msg/{msg_type.__name__}"
 
 
+#: after SIGINT/SIGTERM, keep taking the messages already in flight for this long before closing the file
+DRAIN_ON_STOP_S = 0.5
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM (or an external shutdown); the recording is finalised first."""
-    stop: dict[str, int | None] = {"signal": None}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop["signal"] = signum
-
-    # as in sim_node: the handlers only set a flag; the loop ends between two callbacks
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    status = 0
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = AnalysisNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while stop["signal"] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ParameterError, InvalidParameterTypeException, InvalidParameterValueException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f"invalid parameters: {err}")
-        status = 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return status
-
+    return run_until_signal(AnalysisNode, NODE_NAME, args, drain_s=DRAIN_ON_STOP_S)
 
 if __name__ == "__main__":
     sys.exit(main())

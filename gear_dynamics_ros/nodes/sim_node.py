@@ -34,13 +34,11 @@ refused_inputs, last_refused_input, restarts, last_divergence.
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
@@ -51,12 +49,9 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, String
 
@@ -74,6 +69,7 @@ from ..sensor.accelerometer import AccelerometerSpec
 from ..sensor.chain import SensorChain
 from ..solver.stepper import MeshStepper, SampleBlock
 from . import messages
+from .spin import run_until_signal
 
 NODE_NAME = "sim_node"
 #: model parameters that may change while the simulation runs
@@ -612,36 +608,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM (or an external shutdown); returns the exit status."""
-    stop: dict[str, int | None] = {"signal": None}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop["signal"] = signum
-
-    # Our handlers only set a flag, and rclpy installs none of its own: the loop below then ends
-    # between two callbacks, never inside one (no half-published batch, no traceback).
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    status = 0
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = SimNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while stop["signal"] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ParameterError, InvalidParameterTypeException, InvalidParameterValueException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f"invalid parameters: {err}")
-        status = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return status
-
+    return run_until_signal(SimNode, NODE_NAME, args)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -187,5 +187,5 @@ def check_recording(record_dir, probe, seen_before_stop: float) -> None:
         f"{len(rec)} recorded, {len(in_span)} seen; not recorded {missing[:5]}, gaps {gaps[:5]}")
     if gaps:
         print(f"the analysis node lost {len(missing)} batches ({len(gaps)} gaps) on this machine")
-    # and up to the stop, within the batches in flight when SIGTERM came (0.1 s)
+    # and up to the stop: the node drains what is in flight for 0.5 s after SIGTERM
     assert rec[-1] >= seen_before_stop - 0.1

@@ -1,0 +1,96 @@
+"""Recording the full 51.2 kHz stream plus events: loss, CPU share, MB per simulated minute.
+
+Runs sim_node and analysis_node (separate processes) for --seconds per configuration:
+recording with zstd, recording uncompressed, and not recording. For each: the
+analysis node's CPU share of one core (/proc), the batches sim_node published vs
+those in the file (loss), gaps the node counted, and the file size per simulated
+minute. Headroom = 1 / CPU share.
+
+Run: .venv/bin/python bench/bench_recording.py [--seconds 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PROFILE = ROOT / "tests" / "nodes" / "fastdds_fast_discovery.xml"
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def run(seconds: float, record: bool, compression: str) -> dict:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(100, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE), ROS_LOG_DIR=tempfile.mkdtemp())
+    out = Path(tempfile.mkdtemp())
+    params = str(ROOT / "config" / "paper.yaml")
+    analysis = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.analysis_node", "--ros-args",
+                                 "--params-file", params, "-p", f"record:={str(record).lower()}",
+                                 "-p", f"record_dir:={out}", "-p", f"record_compression:={compression}"],
+                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3.0)  # the analysis node subscribes before the source starts, so it sees every batch
+    sim = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node", "--ros-args",
+                            "--params-file", params], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    time.sleep(4.0)  # transient and discovery
+    c0, w0 = cpu_seconds(analysis.pid), time.monotonic()
+    time.sleep(seconds)
+    share = (cpu_seconds(analysis.pid) - c0) / (time.monotonic() - w0)
+    sim.send_signal(signal.SIGINT)
+    sim.wait(timeout=30)
+    time.sleep(1.0)
+    analysis.send_signal(signal.SIGINT)
+    analysis.wait(timeout=60)
+    result = {"cpu": share}
+    if record:
+        from gear_dynamics_ros.recording.reader import read_messages
+
+        files = sorted(out.glob("*.mcap"))
+        size = sum(f.stat().st_size for f in files)
+        t_first = t_last = None
+        batches = 0
+        gaps = 0
+        last = None
+        for f in files:
+            for topic, _ty, _l, _p, msg in read_messages(f, topics=["/mesh_displacement"]):
+                rows, cols = msg.layout.dim[0].size, msg.layout.dim[1].size
+                t0 = msg.data[0]
+                t1 = msg.data[(rows - 1) * cols]
+                if last is not None and abs(t0 - last - 1 / 51200) > 0.5 / 51200:
+                    gaps += 1
+                t_first = t0 if t_first is None else t_first
+                last = t_last = t1
+                batches += 1
+        span = t_last - t_first
+        result.update(mb_per_min=size / 1e6 / span * 60, batches=batches, gaps=gaps, span=span)
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    args = parser.parse_args()
+    rows = [("recording, zstd", run(args.seconds, True, "zstd")),
+            ("recording, uncompressed", run(args.seconds, True, "none")),
+            ("not recording", run(args.seconds, False, "zstd"))]
+    print(f"# analysis_node on the live 51.2 kHz stream (all sim_node topics), {args.seconds:g} s per row")
+    print("| configuration | CPU share of one core | headroom | MB per simulated minute | batches in file | gaps |")
+    print("|---|---|---|---|---|---|")
+    for name, r in rows:
+        extra = (f"{r['mb_per_min']:.0f} | {r['batches']} ({r['span']:.1f} s) | {r['gaps']}" if "mb_per_min" in r
+                 else "- | - | -")
+        print(f"| {name} | {r['cpu']:.2f} | {1 / r['cpu']:.1f}x | {extra} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""main() of the package's long-running nodes: spin until SIGINT or SIGTERM, then shut down cleanly."""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from ..model.parameters import ParameterError
+
+
+def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[str] | None = None,
+                     drain_s: float = 0.0) -> int:
+    """Spin the node made by make_node; returns 0 on a signal or external shutdown, 1 for bad parameters.
+
+    Our handlers only set a flag and rclpy installs none of its own, so the loop ends between
+    two callbacks, never inside one (no half-published batch, no traceback). After a signal
+    the node goes on taking what is already queued for ``drain_s`` seconds (a recorder then
+    keeps the messages in flight), and a node with a ``close()`` method (the recorder's) gets
+    it called before it is destroyed.
+    """
+    stop: dict[str, int | None] = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signum
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    status = 0
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = make_node()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while stop["signal"] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        deadline = time.monotonic() + drain_s
+        while rclpy.ok() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, InvalidParameterTypeException, InvalidParameterValueException) as err:
+        rclpy.logging.get_logger(node_name).fatal(f"invalid parameters: {err}")
+        status = 1
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return status
