@@ -38,10 +38,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
@@ -65,6 +61,7 @@ from ..analysis.rolling import (
 )
 from ..model.parameters import ParameterError
 from . import messages
+from .descriptors import TYPE_NAMES, descriptor
 from .spin import run_until_signal
 
 NODE_NAME = "analysis_node"
@@ -76,14 +73,6 @@ SPECTRUM_ROWS_LABEL = "bins"
 FREQUENCY_COLUMN = "frequency_hz"
 SIM_STATUS = "sim_node: simulation"
 
-_TYPES = {
-    "float": ParameterType.PARAMETER_DOUBLE,
-    "int": ParameterType.PARAMETER_INTEGER,
-    "bool": ParameterType.PARAMETER_BOOL,
-    "str": ParameterType.PARAMETER_STRING,
-    "str[]": ParameterType.PARAMETER_STRING_ARRAY,
-}
-_TYPE_NAMES = {v: k for k, v in _TYPES.items()}
 
 #: node (not analysis) parameters: name -> (default, kind, unit, description, low, high, runtime)
 NODE_PARAMETERS: dict[str, tuple[Any, str, str, str, float | None, float | None, bool]] = {
@@ -146,18 +135,6 @@ def decode_spectrum(msg: Float64MultiArray) -> tuple[list[str], np.ndarray]:
 # ---------------------------------------------------------------------- descriptors
 
 
-def _descriptor(name: str, kind: str, unit: str, text: str, low: float | None, high: float | None,
-                runtime: bool, allowed: str) -> ParameterDescriptor:
-    unit_text = f" [{unit}]" if unit else ""
-    access = "changeable at runtime" if runtime else "read-only at runtime (restart the node to change it)"
-    d = ParameterDescriptor(name=name, type=_TYPES[kind], description=f"{text}{unit_text}; {access}",
-                            additional_constraints=f"allowed: {allowed}", read_only=not runtime)
-    if low is not None and high is not None:
-        if kind == "float":
-            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-        elif kind == "int":
-            d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
-    return d
 
 
 def _node_allowed(name: str) -> str:
@@ -222,7 +199,7 @@ class AnalysisNode(Node):
         values: dict[str, Any] = {}
         for spec in SETTINGS:
             default = list(spec.default) if spec.kind == "str[]" else spec.default
-            desc = _descriptor(spec.name, spec.kind, spec.unit, spec.description, spec.low, spec.high, True,
+            desc = descriptor(spec.name, spec.kind, spec.unit, spec.description, spec.low, spec.high, True,
                                spec.allowed())
             values[spec.name] = self.declare_parameter(spec.name, default, desc).value
         settings = AnalysisSettings().replace(**values)
@@ -231,7 +208,7 @@ class AnalysisNode(Node):
             raise ParameterError(reason)
         self._node: dict[str, Any] = {}
         for name, (default, kind, unit, text, low, high, runtime) in NODE_PARAMETERS.items():
-            desc = _descriptor(name, kind, unit, text, low, high, runtime, _node_allowed(name))
+            desc = descriptor(name, kind, unit, text, low, high, runtime, _node_allowed(name))
             self._node[name] = self.declare_parameter(name, default, desc).value
         for name in NODE_PARAMETERS:
             reason = self._check_node_value(name, self._node[name])
@@ -576,7 +553,7 @@ class AnalysisNode(Node):
                         "with the new value"), {}, {}
             expected = self.describe_parameter(name).type
             if p.type_.value != expected:
-                return f"{name} = {p.value!r}: wrong type {p.type_.name}; allowed: {_TYPE_NAMES.get(expected)}", {}, {}
+                return f"{name} = {p.value!r}: wrong type {p.type_.name}; allowed: {TYPE_NAMES.get(expected)}", {}, {}
             if name in SETTINGS_BY_NAME:
                 analysis[name] = list(p.value) if SETTINGS_BY_NAME[name].kind == "str[]" else p.value
             else:

@@ -42,10 +42,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
     ParameterDescriptor,
-    ParameterType,
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
@@ -69,6 +66,7 @@ from ..sensor.accelerometer import AccelerometerSpec
 from ..sensor.chain import SensorChain
 from ..solver.stepper import MeshStepper, SampleBlock
 from . import messages
+from .descriptors import TYPE_NAMES, descriptor
 from .spin import run_until_signal
 
 NODE_NAME = "sim_node"
@@ -81,15 +79,6 @@ REBUILD_MODEL = ("torque_in", "fault_gear", "fault_stage", "fault_planet", "faul
 MAX_BATCH_FACTOR = 4
 DIAGNOSTICS_PERIOD_S = 1.0
 
-_TYPES = {
-    "float": ParameterType.PARAMETER_DOUBLE,
-    "int": ParameterType.PARAMETER_INTEGER,
-    "bool": ParameterType.PARAMETER_BOOL,
-    "str": ParameterType.PARAMETER_STRING,
-    "float[]": ParameterType.PARAMETER_DOUBLE_ARRAY,
-    "int[]": ParameterType.PARAMETER_INTEGER_ARRAY,
-}
-_TYPE_NAMES = {v: k for k, v in _TYPES.items()}
 
 #: node (not model) parameters: name -> (default, unit, description, low, high, runtime)
 NODE_PARAMETERS: dict[str, tuple[Any, str, str, float | None, float | None, bool]] = {
@@ -113,28 +102,11 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, str, float | None, float | None, bool
 }
 
 
-def _descriptor(name: str, kind: str, unit: str, text: str, low: float | None, high: float | None,
-                runtime: bool, allowed: str) -> ParameterDescriptor:
-    unit_text = f" [{unit}]" if unit else ""
-    access = "changeable at runtime" if runtime else "read-only at runtime (restart the node to change it)"
-    d = ParameterDescriptor(
-        name=name,
-        type=_TYPES[kind],
-        description=f"{text}{unit_text}; {access}",
-        additional_constraints=f"allowed: {allowed}",
-        read_only=not runtime,
-    )
-    if low is not None and high is not None:
-        if kind == "float":
-            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-        elif kind == "int":
-            d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
-    return d
 
 
 def _spec_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     low = 0.0 if spec.positive and spec.low is None else spec.low
-    return _descriptor(spec.name, spec.kind, spec.unit, spec.description, low, spec.high,
+    return descriptor(spec.name, spec.kind, spec.unit, spec.description, low, spec.high,
                        spec.name in RUNTIME_MODEL, spec.allowed())
 
 
@@ -172,7 +144,7 @@ class SimNode(Node):
         for name, (default, unit, text, low, high, runtime) in NODE_PARAMETERS.items():
             kind = "bool" if isinstance(default, bool) else "float"
             allowed = "true or false" if kind == "bool" else f"a float in [{low:g}, {high:g}]"
-            desc = _descriptor(name, kind, unit, text, low, high, runtime, allowed)
+            desc = descriptor(name, kind, unit, text, low, high, runtime, allowed)
             self._node[name] = self.declare_parameter(name, default, desc).value
         for name in ("batch_rate", "speed_ramp_limit", "max_backlog"):
             reason = self._check_node_value(name, self._node[name])
@@ -182,7 +154,7 @@ class SimNode(Node):
         self._stepper = MeshStepper(self._params)
         train = self._stepper.train
         self._max_speed = train.input_speed(SPECS_BY_NAME["omega_m"].high)
-        speed_desc = _descriptor(
+        speed_desc = descriptor(
             "input_speed", "float", "rad/s", "angular speed of sun 1; the same value as omega_m (set either)",
             0.0, self._max_speed, True, f"a finite speed in (0, {self._max_speed:g}] rad/s",
         )
@@ -423,7 +395,7 @@ class SimNode(Node):
                     return reason, {}, {}
                 expected = self.describe_parameter(name).type
                 if p.type_.value != expected:
-                    reason = f"{name} = {p.value!r}: wrong type {p.type_.name}; allowed: {_TYPE_NAMES.get(expected)}"
+                    reason = f"{name} = {p.value!r}: wrong type {p.type_.name}; allowed: {TYPE_NAMES.get(expected)}"
                     return reason, {}, {}
             if name == "input_speed":
                 reason = self._check_speed(p.value)
