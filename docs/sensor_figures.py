@@ -11,13 +11,13 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from gear_dynamics_ros.model.parameters import load_parameters  # noqa: E402
-from gear_dynamics_ros.sensor.accelerometer import AccelerometerSpec  # noqa: E402
-from gear_dynamics_ros.sensor.chain import SensorChain  # noqa: E402
-from gear_dynamics_ros.solver.stepper import MeshStepper  # noqa: E402
+from gear_dynamics_ros.model.parameters import load_parameters
+from gear_dynamics_ros.sensor.accelerometer import AccelerometerSpec
+from gear_dynamics_ros.sensor.chain import SensorChain
+from gear_dynamics_ros.solver.stepper import MeshStepper
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG = ROOT / "docs" / "figures"

@@ -15,9 +15,10 @@ than a serial sweep would; ``workers=1`` reproduces the serial sweep exactly.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

@@ -184,7 +184,6 @@ def classify(points: np.ndarray, lyapunov: float = float("nan"), series_for_01: 
     test gives K > 0.5, else quasi-periodic.
     """
     pts = _as_columns(points)
-    size = float(np.max(np.ptp(pts, axis=0))) if len(pts) else 0.0
     n = detect_period(pts, max_period, period_tol, abs_floor, scale)
     series = pts[:, 0] if series_for_01 is None else np.asarray(series_for_01, dtype=float)
     k = zero_one_test(series) if n == 0 else 0.0

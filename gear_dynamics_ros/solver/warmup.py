@@ -7,10 +7,9 @@ import time
 
 def main() -> None:
     from ..model.parameters import default_preset_path, load_parameters
-    from .stepper import MeshStepper
-
     from ..sensor.accelerometer import AccelerometerSpec
     from ..sensor.chain import SensorChain
+    from .stepper import MeshStepper
 
     start = time.perf_counter()
     stepper = MeshStepper(load_parameters([default_preset_path("paper")]))
