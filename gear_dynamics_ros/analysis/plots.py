@@ -19,13 +19,12 @@ def _pyplot():
 
 
 def power_spectrum(x: np.ndarray, sample_interval: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided Welch power spectral density (Hann window), frequency in 1/unit of sample_interval."""
-    from scipy.signal import welch
+    """One-sided Welch power spectral density (Hann window, half overlap, segments of at most 4096 samples),
+    frequency in 1/unit of sample_interval."""
+    from .rolling import welch_psd
 
-    nperseg = min(len(x), 4096)
-    f, p = welch(x, fs=1.0 / sample_interval, window="hann", nperseg=nperseg, noverlap=nperseg // 2,
-                 detrend="constant")
-    return f, p
+    f, p = welch_psd(x, 1.0 / sample_interval, 4096, 0.5)
+    return f, p[:, 0]
 
 
 def bifurcation_plot(path: str | Path, values: np.ndarray, poincare: np.ndarray, lyapunov: np.ndarray,

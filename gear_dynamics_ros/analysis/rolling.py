@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from ..model.train import mesh_per_sun_turn
 from .motion import MAX_PERIOD, MotionClass, classify
 
 SETTLING = "settling"
@@ -197,8 +198,8 @@ def mesh_frequencies_hz(parameters: Mapping[str, Any], w_d: float, input_speed: 
         p = validate({k: v for k, v in parameters.items() if k in SPECS_BY_NAME})
     except ParameterError as err:
         raise ValueError(f"cannot derive mesh frequencies: {err}") from None
-    z_s, z_r = p.sun_teeth[0], p.ring_teeth[0]
-    omega_m = p.omega_m if not math.isfinite(input_speed) else input_speed * z_s * z_r / (z_s + z_r) / w_d
+    ratio = mesh_per_sun_turn(p.sun_teeth[0], p.ring_teeth[0])
+    omega_m = p.omega_m if not math.isfinite(input_speed) else input_speed * ratio / w_d
     return omega_m * w_d / (2 * math.pi) / stage_frequency_ratios(p)
 
 

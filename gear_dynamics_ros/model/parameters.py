@@ -253,11 +253,10 @@ def check_value(name: str, value: Any) -> Any:
 
 def mesh_frequency_from_input_speed(values: Mapping[str, Any], input_speed: float) -> float:
     """omega_m (dimensionless) for a sun-1 speed in rad/s, with the values' w_d."""
-    from .train import dimensional_scales  # local: avoids an import cycle
+    from .train import dimensional_scales, mesh_per_sun_turn  # local: avoids an import cycle
 
     w_d, _ = dimensional_scales(values)
-    z_s, z_r = values["sun_teeth"][0], values["ring_teeth"][0]
-    return input_speed * z_s * z_r / (z_s + z_r) / w_d
+    return input_speed * mesh_per_sun_turn(values["sun_teeth"][0], values["ring_teeth"][0]) / w_d
 
 
 def validate(values: Mapping[str, Any]) -> GearTrainParameters:

@@ -30,6 +30,11 @@ def dimensional_scales(values: Mapping[str, Any]) -> tuple[float, float]:
     return math.sqrt(values["k_sp"][0] / m_eq1), m_eq1
 
 
+def mesh_per_sun_turn(sun_teeth: int, ring_teeth: int) -> float:
+    """w_m / w_s of a stage with its ring fixed: Z_s Z_r / (Z_s + Z_r) (mesh cycles per sun radian), dimensionless."""
+    return sun_teeth * ring_teeth / (sun_teeth + ring_teeth)
+
+
 def channel_names(planets: tuple[int, ...] | list[int]) -> list[str]:
     """Mesh coordinate names in the paper's order (Eq. 9), extended to any train."""
     names: list[str] = []
@@ -107,12 +112,10 @@ class GearTrain:
 
     def input_speed(self, omega_m: float) -> float:
         """Sun-1 speed in rad/s for a dimensionless stage-1 mesh frequency."""
-        z_s, z_r = self.params.sun_teeth[0], self.params.ring_teeth[0]
-        return omega_m * self.w_d * (z_s + z_r) / (z_s * z_r)
+        return omega_m * self.w_d / mesh_per_sun_turn(self.params.sun_teeth[0], self.params.ring_teeth[0])
 
     def omega_from_input_speed(self, speed: float) -> float:
-        z_s, z_r = self.params.sun_teeth[0], self.params.ring_teeth[0]
-        return speed * z_s * z_r / (z_s + z_r) / self.w_d
+        return speed * mesh_per_sun_turn(self.params.sun_teeth[0], self.params.ring_teeth[0]) / self.w_d
 
     def excitation(self, phases: np.ndarray, omega_m: float) -> tuple[np.ndarray, np.ndarray]:
         """ebar and debar/dtau per coordinate for stage phases phi_n (rad)."""

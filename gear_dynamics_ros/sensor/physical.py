@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.train import SHAFT, GearTrain
+from ..model.train import SHAFT, GearTrain, mesh_per_sun_turn
 
 
 @dataclass(frozen=True)
@@ -73,8 +73,8 @@ def carrier_angle(train: GearTrain, stage: int, phase: np.ndarray, turns: np.nda
 
 def input_shaft_angle(train: GearTrain, phase: np.ndarray, turns: np.ndarray) -> np.ndarray:
     """Angle of sun 1 (rad, unwrapped from the start of the run; its rigid rotation)."""
-    z_s, z_r = train.params.sun_teeth[0], train.params.ring_teeth[0]
-    return (2.0 * math.pi * turns[:, 0] + phase[:, 0]) * (z_s + z_r) / (z_s * z_r)
+    ratio = mesh_per_sun_turn(train.params.sun_teeth[0], train.params.ring_teeth[0])
+    return (2.0 * math.pi * turns[:, 0] + phase[:, 0]) / ratio
 
 
 def once_per_revolution(t: np.ndarray, angle: np.ndarray) -> np.ndarray:

@@ -84,8 +84,7 @@ class MeshStepper:
         amp = tr.stiffness_amplitude[:nm] / k_ref
         self._mesh[:, kernel.KRE] = amp * np.cos(tr.stiffness_phase[:nm])
         self._mesh[:, kernel.KIM] = amp * np.sin(tr.stiffness_phase[:nm])
-        self._mesh[:, kernel.PRE] = tr.error_amplitude[:nm] * np.cos(tr.error_phase[:nm])
-        self._mesh[:, kernel.PIM] = tr.error_amplitude[:nm] * np.sin(tr.error_phase[:nm])
+        # PRE and PIM (the error phasors) are filled by _apply_wear below
         self._method = {"plain": kernel.METHOD_PLAIN, "locate": kernel.METHOD_LOCATE}[
             params.contact_method
         ]
