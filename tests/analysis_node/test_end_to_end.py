@@ -52,8 +52,7 @@ def test_recording_holds_every_published_batch_and_replays(nodes, tmp_path, ros_
                 60, "the recorder writing")
     probe.until(lambda: probe.sample_count() > 3 * 51200, 60, "3 s of samples")
     assert sim.stop(signal.SIGINT) == 0  # the source stops first: nothing is in flight afterwards
-    time.sleep(0.5)  # let the last batches reach both subscribers (the recorder queue drains on close)
-    probe.executor.spin_once(timeout_sec=0.2)
+    probe.drain()  # take the last batches here too (the recorder's queue drains on close)
     assert analysis.stop(signal.SIGTERM) == 0
     path = only_file(record)
     assert "Traceback" not in analysis.stderr()

@@ -125,6 +125,19 @@ class Probe:
                 raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
             self.executor.spin_once(timeout_sec=0.02)
 
+    def drain(self, quiet_s: float = 0.5, timeout: float = 10.0) -> None:
+        """Take every message already delivered: spin until nothing new arrives for quiet_s
+        (one spin_once handles one callback only, so a single call would leave a queue behind)."""
+        deadline = time.monotonic() + timeout
+        last_change, seen = time.monotonic(), -1
+        while time.monotonic() < deadline:
+            count = len(self.samples) + len(self.poincare) + len(self.diagnostics)
+            if count != seen:
+                seen, last_change = count, time.monotonic()
+            elif time.monotonic() - last_change > quiet_s:
+                return
+            self.executor.spin_once(timeout_sec=0.02)
+
     def wait_matched(self, sim: SimProcess, subs=("samples", "description", "diagnostics")) -> None:
         self.spin_until(lambda: all(self.subs[s].get_publisher_count() > 0 for s in subs),
                         MATCH_TIMEOUT_S, f"sim_node publishers of {list(subs)}", sim)
