@@ -67,8 +67,11 @@ sim_node:
     # ---- numerics ----
     sample_rate: 51200.0                     # output samples per second of simulated time, Hz
     max_step: 0.25                           # largest RK4 step, dimensionless tau (3 steps per sample at 51.2 kHz)
-    contact_method: "locate"                 # backlash contact changes: "locate" (step cut at each located
-                                             # crossing, 4th order) or "plain" (RK4 on g(x), 2nd order)
+    contact_method: "locate"                 # backlash contact changes: "locate" (frozen contact modes, each
+                                             # change located, 4th order) or "plain" (RK4 on g(x), 2nd order)
+    switch_window: 0.5                       # locate: a change within this fraction of the step of a step's end
+                                             # is switched there with a correcting kick, earlier ones cut the
+                                             # step (dimensionless; 0 cuts at every change: smoothest map, slower)
     transient_periods: 800                   # stage-1 mesh periods integrated before recording
 
 # analysis_node: rolling spectra, motion classification and MCAP recording of sim_node's stream.

@@ -68,6 +68,7 @@ class StepperMap:
         nb_ = self.stepper.train.num_bodies
         full = self.stepper.get_state()
         full["u"], full["v"] = state[:nb_].copy(), state[nb_:].copy()
+        del full["mode"]  # a displaced state: contact modes from its own displacements
         self.stepper.set_state(full)
 
     def next_section(self) -> np.ndarray:
@@ -75,6 +76,10 @@ class StepperMap:
         if self.sections is not None and len(block.poincare_x):
             self.sections.append(block.poincare_x)
         return np.concatenate([block.x[-1], block.xdot[-1]])
+
+
+#: switch window (fraction of a step) for the two trajectories of a Lyapunov estimate
+LYAPUNOV_SWITCH_WINDOW = 0.0
 
 
 def gear_lyapunov(stepper: MeshStepper, periods: int, d0: float = 1e-7) -> tuple[float, np.ndarray]:
@@ -89,8 +94,15 @@ def gear_lyapunov(stepper: MeshStepper, periods: int, d0: float = 1e-7) -> tuple
     twin = MeshStepper(stepper.params, stepper.sample_rate)
     twin.xi, twin.omega_m, twin.backlash = stepper.xi, stepper.omega_m, stepper.backlash
     twin.set_state(stepper.get_state())
-    ref = StepperMap(stepper, keep_sections=True)
-    lam_per_section = lyapunov_two_trajectories(ref, StepperMap(twin), periods, d0)
+    # Each decision to kick rather than cut at a contact change moves the result by the kick's truncation
+    # error, far above d0 at the default window: with every change located, the map is smooth.
+    window = stepper.switch_window
+    stepper.switch_window = twin.switch_window = LYAPUNOV_SWITCH_WINDOW
+    try:
+        ref = StepperMap(stepper, keep_sections=True)
+        lam_per_section = lyapunov_two_trajectories(ref, StepperMap(twin), periods, d0)
+    finally:
+        stepper.switch_window = window
     sections = np.concatenate(ref.sections) if ref.sections else np.empty((0, stepper.train.num_coordinates))
     # a section of StepperMap is a whole number of samples, close to one mesh period
     return lam_per_section * stepper.mesh_period / (ref._n * stepper.dtau_sample), sections

@@ -119,6 +119,9 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     _spec("sample_rate", "float", "Hz", "output samples per second of simulated time", low=1.0, high=1e7),
     _spec("max_step", "float", "dimensionless", "largest integrator step in tau", positive=True, high=1.0),
     _spec("contact_method", "str", "", "how steps treat backlash contact changes", choices=("locate", "plain")),
+    _spec("switch_window", "float", "dimensionless",
+          "locate: contact changes this fraction of a step from its end are switched there with a correcting kick",
+          low=0.0, high=1.0),
     _spec("transient_periods", "int", "", "stage-1 mesh periods integrated before recording", low=0, high=10_000_000),
 )
 
@@ -177,6 +180,7 @@ class GearTrainParameters:
     sample_rate: float
     max_step: float
     contact_method: str
+    switch_window: float
     transient_periods: int
 
     @property

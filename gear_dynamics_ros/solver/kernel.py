@@ -22,7 +22,8 @@ g(x) is evaluated at every stage, as plain fixed-step RK4 does (second order at
 the kinks; kept to show the difference).
 
 Excitation table ``ex[point, quantity, mesh]`` holds, at the start, middle and
-end of the current step, ebar, debar/dtau and kappa = k(t)/k_m,sp1 of every mesh.
+end of the current step, ebar, debar/dtau, kappa = k(t)/k_m,sp1, d2ebar/dtau2 and dkappa/dtau of
+every mesh.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import numpy as np
 
 TWO_PI = 2.0 * math.pi
 START, MID, END = 0, 1, 2
-E, ED, KAP = 0, 1, 2
+E, ED, KAP, EDD, KD = 0, 1, 2, 3, 4
 
 # mesh table columns: kappa_m, Re/Im of kappa_a e^{i phi_k}, Re/Im of Ebar e^{i phi_e}, zeta
 KM, KRE, KIM, PRE, PIM, ZETA = range(6)
@@ -43,8 +44,11 @@ KM, KRE, KIM, PRE, PIM, ZETA = range(6)
 # reduction at the pulse peak, extra transmission error at the pulse peak, the mesh's own phase offset
 F_PERIOD, F_RESIDUE, F_STIFFNESS, F_ERROR, F_PHASE = range(5)
 
+# the rotated cos/sin of the stage phases are recomputed from the phases every this many samples
+RESYNC_SAMPLES = 64
+
 # counter slots
-C_STEPS, C_TRIALS, C_CROSSINGS, C_GRAZES = range(4)
+C_STEPS, C_TRIALS, C_CROSSINGS, C_GRAZES, C_KICKS = range(5)
 STATUS_OK, STATUS_DIVERGED, STATUS_EVENT_OVERFLOW = 0, 1, 2
 # contact handling: plain RK4 on g(x); frozen modes with steps cut at located crossings
 METHOD_PLAIN, METHOD_LOCATE = 0, 1
@@ -66,6 +70,8 @@ def excitation(c, s, omega, mesh_stage, mesh, ex, point):
         ex[point, E, l] = mesh[l, PRE] * sn + mesh[l, PIM] * cn
         ex[point, ED, l] = omega[n] * (mesh[l, PRE] * cn - mesh[l, PIM] * sn)
         ex[point, KAP, l] = mesh[l, KM] + mesh[l, KRE] * cn - mesh[l, KIM] * sn
+        ex[point, EDD, l] = -omega[n] * omega[n] * ex[point, E, l]
+        ex[point, KD, l] = -omega[n] * (mesh[l, KRE] * sn + mesh[l, KIM] * cn)
 
 
 @_inline
@@ -89,9 +95,12 @@ def apply_faults(ex, point, dt, phase, turns, omega, mesh_stage, fault):
         frac = total - k
         sn = math.sin(math.pi * frac)
         pulse = sn * sn
+        ex[point, KD, l] = (ex[point, KD, l] * (1.0 - fault[l, F_STIFFNESS] * pulse)
+                            - ex[point, KAP, l] * fault[l, F_STIFFNESS] * 0.5 * omega[n] * math.sin(TWO_PI * frac))
         ex[point, KAP, l] *= 1.0 - fault[l, F_STIFFNESS] * pulse
         ex[point, E, l] += fault[l, F_ERROR] * pulse
         ex[point, ED, l] += fault[l, F_ERROR] * 0.5 * omega[n] * math.sin(TWO_PI * frac)
+        ex[point, EDD, l] += fault[l, F_ERROR] * 0.5 * omega[n] * omega[n] * math.cos(TWO_PI * frac)
 
 
 @_inline
@@ -168,12 +177,17 @@ def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, xd):
 
 
 @_inline
-def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w):
-    """One RK4 step; ex must hold START, MID, END. Result in w[8] (u), w[9] (v)."""
+def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
+        have_k1=False):
+    """One RK4 step; ex must hold START, MID, END. Result in w[8] (u), w[9] (v).
+
+    With have_k1, w[0] already holds the accelerations at the start (they do not depend on h).
+    """
     # rows of w: 0-3 stage accelerations, 4 trial u, 5 trial v, 6-7 stage velocities, 8-9 result
     n = u.shape[0]
     hh = 0.5 * h
-    rhs(u, v, ex, START, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0)
+    if not have_k1:
+        rhs(u, v, ex, START, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0)
     for j in range(n):
         w[4, j] = u[j] + hh * v[j]
         w[6, j] = v[j] + hh * w[0, j]
@@ -240,6 +254,150 @@ def _crossing(x0, d0, x1, d1, h, m_old, m_new, b, lo):
 
 
 @_inline
+def mesh_accel(a, ex, point, body_offset, planets, mesh_offset, xdd):
+    """d2xbar/dtau2 of the meshes from body accelerations a."""
+    nst = body_offset.shape[0]
+    for n in range(nst):
+        sb = body_offset[n]
+        npl = planets[n]
+        cb = sb + npl + 1
+        m0 = mesh_offset[n]
+        for i in range(npl):
+            p = sb + 1 + i
+            ls, lr = m0 + i, m0 + npl + i
+            xdd[ls] = a[sb] - a[p] - a[cb] - ex[point, EDD, ls]
+            xdd[lr] = a[p] - a[cb] - ex[point, EDD, lr]
+
+
+@_inline
+def _first_root(f0, f1, f2, t_max):
+    """Earliest t in (0, t_max) where f0 + f1 t + f2 t^2 falls below 0, f0 >= 0 (t_max if none)."""
+    if f0 + t_max * (f1 + t_max * f2) >= 0.0 and not (f2 > 0.0 and -f1 < 2.0 * f2 * t_max and f1 < 0.0):
+        return t_max  # positive at the end, and no minimum inside the step
+    if f2 == 0.0:
+        return -f0 / f1 if f1 < 0.0 else t_max
+    disc = f1 * f1 - 4.0 * f2 * f0
+    if disc < 0.0:
+        return t_max
+    sq = math.sqrt(disc)
+    # the two roots, computed without cancellation
+    qq = -0.5 * (f1 - sq) if f1 < 0.0 else -0.5 * (f1 + sq)
+    r1 = qq / f2
+    r2 = f0 / qq if qq != 0.0 else t_max
+    t = t_max
+    if 0.0 < r1 < t:
+        t = r1
+    if 0.0 < r2 < t:
+        t = r2
+    return t
+
+
+@_inline
+def _predicted_exit(x, xd, xdd, m, b, t_max):
+    """When the quadratic Taylor prediction of a mesh leaves contact mode m (t_max if not in the step)."""
+    if m == 0:
+        t = _first_root(max(b - x, 0.0), -xd, -0.5 * xdd, t_max)
+        return _first_root(max(x + b, 0.0), xd, 0.5 * xdd, t)
+    d = float(m)
+    return _first_root(max(d * (x - m * b), 0.0), d * xd, 0.5 * d * xdd, t_max)
+
+
+@_inline
+def _gap(x, m, b):
+    """Distance of a mesh from leaving contact mode m (negative: it has left)."""
+    if m == 0:
+        return b - abs(x)
+    return m * x - b
+
+
+@_inline
+def _exit(x, xd, m, b, window):
+    """Contact change of one mesh at the end of a step: (new mode, sigma).
+
+    sigma is the signed time since the mesh crossed its bound, by linear extrapolation: positive if
+    it crossed sigma ago, negative if it will cross in -sigma. New mode m: no change within the
+    window. New mode 2: it crossed more than the window ago, or jumped the whole clearance (locate
+    it). A mesh just beyond its bound but moving back in is the residue of a switch made early,
+    within the window, as this function allows: it stays in mode m.
+    """
+    if m == 0:
+        if x > b:
+            if xd > 0.0:
+                return (1, (x - b) / xd) if x - b <= xd * window else (2, 0.0)
+            return (0, 0.0) if x - b <= -xd * window else (2, 0.0)
+        if x < -b:
+            if xd < 0.0:
+                return (-1, (x + b) / xd) if -b - x <= -xd * window else (2, 0.0)
+            return (0, 0.0) if -b - x <= xd * window else (2, 0.0)
+        if xd > 0.0 and b - x <= xd * window:
+            return 1, (x - b) / xd
+        if xd < 0.0 and x + b <= -xd * window:
+            return -1, (x + b) / xd
+        return 0, 0.0
+    d = float(m)
+    gap = d * x - b  # >= 0 while in contact
+    rate = d * xd  # d gap / dtau
+    if gap < 0.0:
+        if rate < 0.0:
+            return (0, gap / rate) if -gap <= -rate * window and gap >= -2.0 * b else (2, 0.0)
+        return (m, 0.0) if -gap <= rate * window else (2, 0.0)
+    if rate < 0.0 and gap <= -rate * window:
+        return 0, gap / rate
+    return m, 0.0
+
+
+@_inline
+def _switch_kick(l, old, new, kappa, dkappa, xd, xdd, sigma, kick_dir, kick_damp, u, v):
+    """Correct the state for switching mesh l from mode old to new at the end of a step, sigma (tau)
+    after its crossing (sigma < 0: before it). x, xd, xdd: the mesh at the step's end, old mode.
+
+    Near the crossing t_c the mesh force of the new mode differs from the old one's by
+    kappa(t) dact (x(t) - bound), dact = new - old contact factor, x(t) - bound = x'_c r + x''_c r^2 / 2,
+    r = t - t_c; with kappa(t) = kappa_c + kappa' r that is kappa_c dact (x'_c r + f''_c r^2 / 2),
+    f''_c = x''_c + 2 x'_c kappa' / kappa_c (kappa, kappa': at the step's end). Integrating that difference through the old mode's linear dynamics over sigma gives,
+    with g the accelerations a unit mesh force causes (kick_dir) and D g their rate of change through
+    the damping (kick_damp), to O(sigma^4) in velocity and O(sigma^5) in displacement:
+        dv = kappa_c dact [(x'_c s^2/2 + f''_c s^3/6) g + x'_c s^3/6 D g],
+        du = kappa_c dact [(x'_c s^3/6 + f''_c s^4/24) g + x'_c s^4/24 D g].
+    The same formula holds for a switch made early (sigma < 0): then it is the correction that makes
+    the new mode's trajectory from here meet the physical one at the crossing. sigma: from _refine_sigma.
+    """
+    dact = (1.0 if new != 0 else 0.0) - (1.0 if old != 0 else 0.0)
+    xdc = xd - xdd * sigma  # at the crossing
+    kc = kappa - dkappa * sigma
+    fdd = xdd + 2.0 * xdc * dkappa / kc
+    s2 = sigma * sigma
+    s3 = s2 * sigma
+    c = kc * dact
+    cg = c * (xdc * s2 * 0.5 + fdd * s3 / 6.0)
+    cd = c * xdc * s3 / 6.0
+    cu = c * (xdc * s3 / 6.0 + fdd * s2 * s2 / 24.0)
+    cud = c * xdc * s2 * s2 / 24.0
+    for q in range(u.shape[0]):
+        v[q] += cg * kick_dir[l, q] + cd * kick_damp[l, q]
+        u[q] += cu * kick_dir[l, q] + cud * kick_damp[l, q]
+
+
+@_inline
+def _refine_sigma(x, xd, xdd, old, new, b, sigma, window):
+    """The crossing's sigma from x - x' s + x'' s^2 / 2 = bound by Newton from the linear guess; nan
+    where that is not a clean crossing within the window (grazing, or Newton leaving the window)."""
+    bound = (new if old == 0 else old) * b
+    for _ in range(3):
+        f = x - bound - sigma * (xd - 0.5 * xdd * sigma)
+        df = -xd + xdd * sigma
+        if df == 0.0:
+            return math.nan
+        sigma -= f / df
+    if not abs(sigma) <= window:
+        return math.nan
+    xdc = xd - xdd * sigma  # the velocity at the crossing: same direction, not much slower
+    if not (xdc * xd > 0.0 and abs(xdc) >= 0.5 * abs(xd)):
+        return math.nan
+    return sigma
+
+
+@_inline
 def _region(x, b):
     if x > b:
         return 1
@@ -277,7 +435,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             mesh, mesh_stage, omega, minv, acc0, body_offset, planets, mesh_offset, shaft,
             ex, w, wx, cm, sm, ce, se,
             counters, max_splits, out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, divergence_limit,
-            turns, out_phase, out_turns, fault):
+            turns, out_phase, out_turns, fault, window, kick_dir, kick_damp, ex_valid):
     """Advance by n_samples output samples; returns (samples done, events, status).
 
     Sample k of the run lies at tau = k * dtau_sample exactly (sample_index[0]
@@ -292,7 +450,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     nst = phase.shape[0]
     nm = mesh.shape[0]
     nbod = u.shape[0]
-    x0, xd0, x1, xd1 = wx[0], wx[1], wx[2], wx[3]
+    x0, xd0, x1, xd1, xdd0, xdd1 = wx[0], wx[1], wx[2], wx[3], wx[4], wx[5]
     faulty = False
     for l in range(fault.shape[0]):
         if fault[l, F_PERIOD] != 0.0:
@@ -304,9 +462,16 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     for n in range(nst):
         rot[0, n] = math.cos(0.5 * omega[n] * h_nom)
         rot[1, n] = math.sin(0.5 * omega[n] * h_nom)
-    excitation(c, s, omega, mesh_stage, mesh, ex, START)
-    if faulty:
-        apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
+    if ex_valid[0] == 0:  # otherwise ex[START] is the last call's END: the same as one call throughout
+        excitation(c, s, omega, mesh_stage, mesh, ex, START)
+        if faulty:
+            apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
+        ex_valid[0] = 1
+    cand = np.empty(nm, dtype=np.int64)  # meshes that change contact at the end of the step
+    cand_mode = np.empty(nm, dtype=np.int64)
+    cand_sig = np.empty(nm)
+    n_cand = 0
+    early = False  # a mode switched ahead of its crossing: w[8], w[9] hold the state to report
     for k in range(n_samples):
         base = sample_index[0] * dtau_sample
         j = 0
@@ -325,62 +490,155 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     break
                 if abs(h - h_nom) <= 1e-12 * h_nom:  # the nominal step, up to round-off in target
                     h = h_nom
-                _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault, faulty)
-                rk4(h, u, v, ex, act, off, mesh, method != METHOD_PLAIN, b, minv, acc0, body_offset, planets, mesh_offset,
-                    shaft, w)
-                counters[C_TRIALS] += 1
-                which = -1
-                if method == METHOD_LOCATE:
-                    frac = 1.0
-                    nxt_mode = 0
-                    mesh_state(w[8], w[9], ex, END, body_offset, planets, mesh_offset, x1, xd1)
-                    have_start = False
+                early = False
+                if method == METHOD_PLAIN:
+                    hs = h
+                    _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault,
+                             faulty)
+                    rk4(h, u, v, ex, act, off, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w)
+                    counters[C_TRIALS] += 1
+                else:
+                    # end the step where the quadratic Taylor prediction of a mesh changes contact
+                    rhs(u, v, ex, START, act, off, mesh, True, b, minv, acc0, body_offset, planets, mesh_offset,
+                        shaft, w, 0)
+                    mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, x0, xd0)
+                    mesh_accel(w[0], ex, START, body_offset, planets, mesh_offset, xdd0)
+                    hs = h
                     for l in range(nm):
-                        r = _region(x1[l], b)
-                        if r != mode[l]:
-                            if splits >= max_splits:  # give up cutting: take the mode the step ends in
+                        # most meshes cannot reach a bound within the step: a cheap bound first
+                        if _gap(x0[l], mode[l], b) <= (abs(xd0[l]) + 0.5 * abs(xdd0[l]) * hs) * hs:
+                            hs = _predicted_exit(x0[l], xd0[l], xdd0[l], mode[l], b, hs)
+                    if h - hs <= window:  # near enough the end: switch there, with the kick
+                        hs = h
+                    hs = max(hs, 1e-9 * h_nom)
+                    graze = -1
+                    while True:  # the step; redone shorter up to a contact change the prediction missed
+                        _prepare(hs, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns,
+                                 fault, faulty)
+                        rk4(hs, u, v, ex, act, off, mesh, True, b, minv, acc0, body_offset, planets, mesh_offset,
+                            shaft, w, True)
+                        counters[C_TRIALS] += 1
+                        mesh_state(w[8], w[9], ex, END, body_offset, planets, mesh_offset, x1, xd1)
+                        n_cand = 0
+                        if splits >= max_splits:
+                            break
+                        frac = 1.0
+                        which = -1
+                        n_cand = 0
+                        for l in range(nm):
+                            if _gap(x1[l], mode[l], b) <= abs(xd1[l]) * window:
+                                nmode, sig = _exit(x1[l], xd1[l], mode[l], b, window)
+                                if nmode == 2:
+                                    f, _ = _crossing(x0[l], xd0[l], x1[l], xd1[l], hs, mode[l], _region(x1[l], b), b,
+                                                     0.0)
+                                    if f < frac:
+                                        frac, which = f, l
+                                elif nmode != mode[l]:
+                                    cand[n_cand] = l
+                                    cand_mode[n_cand] = nmode
+                                    cand_sig[n_cand] = sig
+                                    n_cand += 1
+                        if n_cand > 0:
+                            # the mesh accelerations at the step's end, old modes: refine each crossing
+                            rhs(w[8], w[9], ex, END, act, off, mesh, True, b, minv, acc0, body_offset, planets,
+                                mesh_offset, shaft, w, 10)
+                            mesh_accel(w[10], ex, END, body_offset, planets, mesh_offset, xdd1)
+                            kept = 0
+                            for i in range(n_cand):
+                                l = cand[i]
+                                sig = _refine_sigma(x1[l], xd1[l], xdd1[l], mode[l], cand_mode[i], b, cand_sig[i],
+                                                    window)
+                                if sig == sig:
+                                    cand[kept] = l
+                                    cand_mode[kept] = cand_mode[i]
+                                    cand_sig[kept] = sig
+                                    kept += 1
+                                elif cand_sig[i] > 0.0:  # crossed, but not cleanly: locate it
+                                    f, _ = _crossing(x0[l], xd0[l], x1[l], xd1[l], hs, mode[l], _region(x1[l], b), b,
+                                                     0.0)
+                                    if f < frac:
+                                        frac, which = f, l
+                            n_cand = kept
+                        if which < 0:
+                            break
+                        splits += 1
+                        counters[C_CROSSINGS] += 1
+                        if frac * hs <= 1e-12 * (1.0 + hs):  # the crossing is at the start: switch in place
+                            graze = which
+                            break
+                        hs = frac * hs
+                    if graze >= 0:
+                        counters[C_GRAZES] += 1
+                        r = _region(x1[graze], b)
+                        nmode = 0 if mode[graze] != 0 else r
+                        mode[graze] = nmode
+                        act[graze] = 1.0 if nmode != 0 else 0.0
+                        off[graze] = nmode * b
+                        continue
+                counters[C_STEPS] += 1
+                for q in range(nbod):
+                    u[q] = w[8, q]
+                    v[q] = w[9, q]
+                for n in range(nst):
+                    c[n] = ce[n]
+                    s[n] = se[n]
+                    phase[n] += omega[n] * hs
+                for q in range(ex.shape[1]):
+                    for l in range(nm):
+                        ex[START, q, l] = ex[END, q, l]
+                if method == METHOD_LOCATE:
+                    if splits >= max_splits:  # the cuts ran out: take the modes the step ends in
+                        n_cand = 0
+                        for l in range(nm):
+                            r = _region(x1[l], b)
+                            if r != mode[l]:
                                 mode[l] = r
                                 act[l] = 1.0 if r != 0 else 0.0
                                 off[l] = r * b
-                                continue
-                            if not have_start:
-                                mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, x0, xd0)
-                                have_start = True
-                            f, nmode = _crossing(x0[l], xd0[l], x1[l], xd1[l], h, mode[l], r, b, 0.0)
-                            if f < frac:
-                                frac, which, nxt_mode = f, l, nmode
-                    if which >= 0:
-                        splits += 1
-                        counters[C_CROSSINGS] += 1
-                        hc = frac * h
-                        if hc > 1e-12 * (1.0 + h):
-                            _prepare(hc, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault,
-                                     faulty)
-                            rk4(hc, u, v, ex, act, off, mesh, True, b, minv, acc0, body_offset, planets,
-                                mesh_offset, shaft, w)
-                            counters[C_TRIALS] += 1
-                            h = hc
-                        else:  # grazing: the crossing is at the start of the step; switch in place
-                            counters[C_GRAZES] += 1
-                            h = 0.0
-                        mode[which] = nxt_mode
-                        act[which] = 1.0 if nxt_mode != 0 else 0.0
-                        off[which] = nxt_mode * b
-                if h > 0.0:
-                    counters[C_STEPS] += 1
-                    for q in range(nbod):
-                        u[q] = w[8, q]
-                        v[q] = w[9, q]
-                    for n in range(nst):
-                        c[n] = ce[n]
-                        s[n] = se[n]
-                        phase[n] += omega[n] * h
-                    for q in range(3):
-                        for l in range(nm):
-                            ex[START, q, l] = ex[END, q, l]
-                if which < 0:
+                    # contact changes at the end of the step. Crossed up to a window ago: switch, the kick
+                    # correcting the state for switching late.
+                    for i in range(n_cand):
+                        if cand_sig[i] >= 0.0:
+                            l = cand[i]
+                            _switch_kick(l, mode[l], cand_mode[i], ex[END, KAP, l], ex[END, KD, l], xd1[l], xdd1[l],
+                                         cand_sig[i], kick_dir, kick_damp, u, v)
+                            counters[C_KICKS] += 1
+                    # due within the window: switch now, the kick correcting for switching early. Until the
+                    # crossing the state integrated is not the physical one, so a sample here reports the
+                    # state before these kicks, and no switch is made early across the next report (sample
+                    # or Poincare event): such a mesh is switched late instead, in a later step.
+                    report_gap = 0.0
+                    if n_cand > 0:
+                        t_end = st[0] + hs
+                        next_sample = (sample_index[0] + 1) * dtau_sample
+                        if next_sample - t_end <= 1e-12 * (1.0 + t_end):
+                            next_sample += dtau_sample
+                        gap_ev = (TWO_PI - phase[0]) / omega[0]
+                        if gap_ev <= 1e-12:
+                            gap_ev += TWO_PI / omega[0]
+                        report_gap = min(next_sample - t_end, gap_ev)
+                    for i in range(n_cand):
+                        if cand_sig[i] < 0.0 and -cand_sig[i] >= report_gap:
+                            cand_mode[i] = mode[cand[i]]  # not now
+                        elif cand_sig[i] < 0.0:
+                            if not early:
+                                early = True
+                                for q in range(nbod):
+                                    w[8, q] = u[q]
+                                    w[9, q] = v[q]
+                            l = cand[i]
+                            _switch_kick(l, mode[l], cand_mode[i], ex[END, KAP, l], ex[END, KD, l], xd1[l], xdd1[l],
+                                         cand_sig[i], kick_dir, kick_damp, u, v)
+                            counters[C_KICKS] += 1
+                    for i in range(n_cand):
+                        l = cand[i]
+                        nmode = cand_mode[i]
+                        mode[l] = nmode
+                        act[l] = 1.0 if nmode != 0 else 0.0
+                        off[l] = nmode * b
+                if hs == h:
                     break
-                st[0] += h
+                st[0] += hs
             st[0] = target
             # ----
             if is_event:
@@ -393,7 +651,10 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
                 if n_ev < ev_tau.shape[0]:
                     ev_tau[n_ev] = st[0]
-                    mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, ev_x[n_ev], ev_xd[n_ev])
+                    if early:
+                        mesh_state(w[8], w[9], ex, START, body_offset, planets, mesh_offset, ev_x[n_ev], ev_xd[n_ev])
+                    else:
+                        mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, ev_x[n_ev], ev_xd[n_ev])
                     n_ev += 1
                 else:
                     status = STATUS_EVENT_OVERFLOW
@@ -401,22 +662,28 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 j += 1
         sample_index[0] += 1
         st[0] = sample_index[0] * dtau_sample
-        # resynchronise the rotated cos/sin with the integrated phases
         for n in range(nst):
             if phase[n] >= TWO_PI:
                 whole = math.floor(phase[n] / TWO_PI)
                 phase[n] -= TWO_PI * whole
                 turns[n] += int(whole)
-            c[n] = math.cos(phase[n])
-            s[n] = math.sin(phase[n])
-        excitation(c, s, omega, mesh_stage, mesh, ex, START)
-        if faulty:
-            apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
+        if sample_index[0] % RESYNC_SAMPLES == 0:
+            # resynchronise the rotated cos/sin with the integrated phases (by sample index, so that how a
+            # run is split into calls does not change the result); in between, ex[START] is the last END
+            for n in range(nst):
+                c[n] = math.cos(phase[n])
+                s[n] = math.sin(phase[n])
+            excitation(c, s, omega, mesh_stage, mesh, ex, START)
+            if faulty:
+                apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
         out_tau[k] = st[0]
         for n in range(nst):  # mesh phase = 2 pi turns + phase: which tooth is in mesh, where the carrier is
             out_phase[k, n] = phase[n]
             out_turns[k, n] = turns[n]
-        mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, out_x[k], out_xd[k])
+        if early:
+            mesh_state(w[8], w[9], ex, START, body_offset, planets, mesh_offset, out_x[k], out_xd[k])
+        else:
+            mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, out_x[k], out_xd[k])
         for l in range(out_x.shape[1]):
             if not (abs(out_x[k, l]) <= divergence_limit and abs(out_xd[k, l]) <= divergence_limit):
                 return k + 1, n_ev, STATUS_DIVERGED
@@ -426,9 +693,9 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
 def empty_work(num_bodies: int, num_coords: int, num_meshes: int, num_stages: int) -> dict[str, np.ndarray]:
     """Scratch arrays for the kernel, allocated once per stepper."""
     return {
-        "ex": np.zeros((3, 3, num_meshes)),
-        "w": np.zeros((10, num_bodies)),
-        "wx": np.zeros((4, num_coords)),
+        "ex": np.zeros((3, 5, num_meshes)),
+        "w": np.zeros((11, num_bodies)),
+        "wx": np.zeros((6, num_coords)),
         "cm": np.zeros(num_stages),
         "sm": np.zeros(num_stages),
         "ce": np.zeros(num_stages),

@@ -22,6 +22,9 @@ from . import kernel
 DIVERGENCE_LIMIT = 1e6
 #: contact changes located within one nominal step before the rest is taken as is
 MAX_SPLITS_PER_STEP = 64
+#: the smallest switch window, as a fraction of the step: a located crossing is then switched at the
+#: cut's end without another tiny step (the kick over 1e-6 of a step is below round-off)
+MIN_SWITCH_WINDOW = 1e-6
 
 
 @dataclass
@@ -49,6 +52,7 @@ class StepperStats:
     trials: int = 0  # RK4 steps computed, including those redone at a crossing
     crossings: int = 0  # contact changes located
     grazes: int = 0  # crossings at the very start of a step (mode switched in place)
+    kicks: int = 0  # contact changes switched at a step's end with the correcting kick
     restarts: int = 0  # divergence restarts
     extra: dict = field(default_factory=dict)
 
@@ -100,11 +104,18 @@ class MeshStepper:
         self._is_shaft = tr.kind == SHAFT
 
         self._work = kernel.empty_work(nbod, nc, nm, nst)
-        self._counters = np.zeros(4, dtype=np.int64)
+        # 0: the kernel recomputes the excitation at the start (after any change of phase or excitation)
+        self._ex_valid = np.zeros(1, dtype=np.int64)
+        self._counters = np.zeros(5, dtype=np.int64)
         self.stats = StepperStats()
         self._xi = params.xi
         self._omega_m = params.omega_m
         self._backlash = params.backlash
+        #: contact changes within this fraction of a step from its end are switched there with the
+        #: correcting kick (kernel._switch_kick), earlier ones cut the step at the predicted crossing.
+        #: Larger is faster; each switch decision is a (small) discontinuity of the numerical map, so
+        #: Lyapunov estimates set it near 0 (analysis.sections.gear_lyapunov).
+        self.switch_window = check_value("switch_window", params.switch_window)
         self._omega = np.empty(nst)
         self._apply_xi()
         self._apply_omega()
@@ -132,21 +143,25 @@ class MeshStepper:
         self._act = np.zeros(self._num_meshes)
         self._off = np.zeros(self._num_meshes)
         self._set_modes_from_state()
+        self._ex_valid[0] = 0
         self.initial_x, self.initial_xdot = self.mesh_state()
 
     def _set_modes_from_state(self) -> None:
         x, _ = self.mesh_state()
         b = self._backlash
         x = x[: self._num_meshes]
-        self.mode[:] = np.where(x > b, 1, np.where(x < -b, -1, 0))
+        self._set_modes(np.where(x > b, 1, np.where(x < -b, -1, 0)))
+
+    def _set_modes(self, mode: np.ndarray) -> None:
+        self.mode[:] = mode
         self._act[:] = self.mode != 0
-        self._off[:] = self.mode * b
+        self._off[:] = self.mode * self._backlash
 
     def mesh_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Current xbar and dxbar/dtau."""
         nc = self.train.num_coordinates
         x, xd = np.empty(nc), np.empty(nc)
-        ex = self._work["ex"]
+        ex = np.empty_like(self._work["ex"])  # not the kernel's: its START carries over between calls
         kernel.excitation(self._c, self._s, self._omega, self._mesh_stage, self._mesh, ex, kernel.START)
         kernel.apply_faults(ex, kernel.START, 0.0, self.phase, self.turns, self._omega, self._mesh_stage, self._fault)
         kernel.mesh_state(self.u, self.v, ex, kernel.START, self._body_offset, self._planets, self._mesh_offset, x, xd)
@@ -157,16 +172,24 @@ class MeshStepper:
         return {
             "u": self.u.copy(), "v": self.v.copy(), "phase": self.phase.copy(), "tau": self.tau.copy(),
             "sample_index": self.sample_index.copy(), "mode": self.mode.copy(), "turns": self.turns.copy(),
+            "cos": self._c.copy(), "sin": self._s.copy(),
         }
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Continue from a get_state() copy exactly; a state without contact modes or phase cos/sin (or one
+        displaced from a copy, as a Lyapunov estimate does) takes them from the displacements and phases."""
         self.u, self.v = state["u"].copy(), state["v"].copy()
         self.phase = state["phase"].copy()
         self._c, self._s = np.cos(self.phase), np.sin(self.phase)
+        if "cos" in state and "sin" in state:
+            self._c, self._s = state["cos"].copy(), state["sin"].copy()
         self.tau, self.sample_index = state["tau"].copy(), state["sample_index"].copy()
         if "turns" in state:
             self.turns = state["turns"].copy()
         self._set_modes_from_state()
+        if "mode" in state:
+            self._set_modes(state["mode"])
+        self._ex_valid[0] = 0
 
     # ------------------------------------------------------------------ operating point
 
@@ -229,6 +252,7 @@ class MeshStepper:
 
     def _apply_fault(self) -> None:
         """Fill the fault table: which meshes the faulty tooth enters, and when (MODEL: tooth tracking)."""
+        self._ex_valid[0] = 0
         p = self.params
         table = self._fault
         table[:, kernel.F_PERIOD : kernel.F_PHASE] = 0.0
@@ -255,6 +279,7 @@ class MeshStepper:
 
     def _apply_wear(self) -> None:
         """Distributed wear: the error amplitude of every mesh of the worn stage grows by wear_level."""
+        self._ex_valid[0] = 0
         amp = self._error_amplitude.copy()
         worn = self.train.stage[: self._num_meshes] == self.params.wear_stage - 1
         amp[worn] *= 1.0 + self._wear_level
@@ -263,12 +288,36 @@ class MeshStepper:
         self._mesh[:, kernel.PIM] = amp * np.sin(phase)
 
     def _apply_xi(self) -> None:
+        self._ex_valid[0] = 0
         tr = self.train
         zeta = tr.damping(self._xi) / (tr.m_eq1 * tr.w_d)
         self._mesh[:, kernel.ZETA] = zeta[: self._num_meshes]
         self._shaft[:, 1] = zeta[self._num_meshes :]
+        self._fill_kick_tables()
+
+    def _fill_kick_tables(self) -> None:
+        """Per mesh: the body accelerations a unit mesh force causes (g), and A_vv g, their rate of change
+        through the damping. The kernel's switching kick (kernel._switch_kick) is built from them; both are
+        taken from the kernel's own right-hand side, so they follow its conventions by construction."""
+        nm, nbod = self._num_meshes, self.train.num_bodies
+        ex = np.zeros((3, 5, nm))
+        ex[:, kernel.KAP, :] = 1.0
+        zero = np.zeros(nbod)
+        acc = np.zeros((1, nbod))
+        self._kick_dir = np.zeros((nm, nbod))
+        self._kick_damp = np.zeros((nm, nbod))
+        for l in range(nm):
+            act, off = np.zeros(nm), np.zeros(nm)
+            act[l], off[l] = 1.0, -1.0  # force kappa (x - off) = 1 at x = 0
+            kernel.rhs(zero, zero, ex, 0, act, off, self._mesh, True, 0.0, self._minv, zero, self._body_offset,
+                       self._planets, self._mesh_offset, self._shaft, acc, 0)
+            self._kick_dir[l] = acc[0]
+            kernel.rhs(zero, self._kick_dir[l], ex, 0, np.zeros(nm), off, self._mesh, True, 0.0, self._minv, zero,
+                       self._body_offset, self._planets, self._mesh_offset, self._shaft, acc, 0)
+            self._kick_damp[l] = acc[0]
 
     def _apply_omega(self) -> None:
+        self._ex_valid[0] = 0
         self._omega[:] = self.train.mesh_frequencies(self._omega_m)
 
     @property
@@ -306,7 +355,8 @@ class MeshStepper:
             self._body_offset, self._planets, self._mesh_offset, self._shaft,
             w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], self._counters, MAX_SPLITS_PER_STEP,
             out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
-            self.turns, out_phase, out_turns, self._fault,
+            self.turns, out_phase, out_turns, self._fault, max(self.switch_window, MIN_SWITCH_WINDOW) * self.step,
+            self._kick_dir, self._kick_damp, self._ex_valid,
         )
         self._sync_stats()
         # No per-call clean-up of the rigid velocity: A^T f has no rigid component, so
@@ -327,6 +377,7 @@ class MeshStepper:
         c = self._counters
         self.stats.steps, self.stats.trials = int(c[kernel.C_STEPS]), int(c[kernel.C_TRIALS])
         self.stats.crossings, self.stats.grazes = int(c[kernel.C_CROSSINGS]), int(c[kernel.C_GRAZES])
+        self.stats.kicks = int(c[kernel.C_KICKS])
 
     def restart(self) -> None:
         """Divergence recovery: back to the initial state, time kept running."""
