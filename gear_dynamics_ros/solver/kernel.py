@@ -152,6 +152,53 @@ def rhs(u, v, ex, point, act, off, mesh, locate, b, minv, acc0, body_offset, pla
         acc[row, sb] += minv[sb] * f
 
 
+# frozen-mode force table pre[point, quantity, mesh]: force = K (A u) + Z (A v) - C
+PK, PZ, PC = 0, 1, 2
+
+
+@_inline
+def fill_frozen(ex, point, act, off, mesh, pre):
+    """pre[point] for the frozen contact modes: K = act kappa, Z = zeta, C = K (ebar + off) + Z debar."""
+    for l in range(pre.shape[2]):
+        k = act[l] * ex[point, KAP, l]
+        z = mesh[l, ZETA]
+        pre[point, PK, l] = k
+        pre[point, PZ, l] = z
+        pre[point, PC, l] = k * (ex[point, E, l] + off[l]) + z * ex[point, ED, l]
+
+
+@_inline
+def rhs_frozen(u, v, pre, point, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row):
+    """rhs with frozen contact modes from the table of fill_frozen (fewer loads per mesh)."""
+    nst = body_offset.shape[0]
+    for n in range(nst):
+        sb = body_offset[n]
+        npl = planets[n]
+        cb = sb + npl + 1
+        m0 = mesh_offset[n]
+        us, uc, vs, vc = u[sb], u[cb], v[sb], v[cb]
+        fsum_s = 0.0
+        fsum_c = 0.0
+        for i in range(npl):
+            p = sb + 1 + i
+            ls = m0 + i
+            lr = m0 + npl + i
+            up, vp = u[p], v[p]
+            fs = pre[point, PK, ls] * (us - up - uc) + pre[point, PZ, ls] * (vs - vp - vc) - pre[point, PC, ls]
+            fr = pre[point, PK, lr] * (up - uc) + pre[point, PZ, lr] * (vp - vc) - pre[point, PC, lr]
+            fsum_s += fs
+            fsum_c += fs + fr
+            acc[row, p] = acc0[p] + minv[p] * (fs - fr)
+        acc[row, sb] = acc0[sb] - minv[sb] * fsum_s
+        acc[row, cb] = acc0[cb] + minv[cb] * fsum_c
+    for j in range(nst - 1):
+        cb = body_offset[j] + planets[j] + 1
+        sb = body_offset[j + 1]
+        f = shaft[j, 0] * (u[cb] - u[sb]) + shaft[j, 1] * (v[cb] - v[sb])
+        acc[row, cb] -= minv[cb] * f
+        acc[row, sb] += minv[sb] * f
+
+
 @_inline
 def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, xd):
     """xbar = A ubar - ebar and its tau-derivative, all coordinates."""
@@ -177,29 +224,39 @@ def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, xd):
 
 
 @_inline
-def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
+def _rhs_any(u, v, ex, point, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row,
+             pre):
+    if locate:
+        rhs_frozen(u, v, pre, point, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row)
+    else:
+        rhs(u, v, ex, point, act, off, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row)
+
+
+@_inline
+def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, pre,
         have_k1=False):
     """One RK4 step; ex must hold START, MID, END. Result in w[8] (u), w[9] (v).
 
-    With have_k1, w[0] already holds the accelerations at the start (they do not depend on h).
+    With have_k1, w[0] already holds the accelerations at the start (they do not depend on h). With
+    locate, the frozen-mode table pre must hold START, MID, END (fill_frozen).
     """
     # rows of w: 0-3 stage accelerations, 4 trial u, 5 trial v, 6-7 stage velocities, 8-9 result
     n = u.shape[0]
     hh = 0.5 * h
     if not have_k1:
-        rhs(u, v, ex, START, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0)
+        _rhs_any(u, v, ex, START, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0, pre)
     for j in range(n):
         w[4, j] = u[j] + hh * v[j]
         w[6, j] = v[j] + hh * w[0, j]
-    rhs(w[4], w[6], ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 1)
+    _rhs_any(w[4], w[6], ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 1, pre)
     for j in range(n):
         w[4, j] = u[j] + hh * w[6, j]
         w[7, j] = v[j] + hh * w[1, j]
-    rhs(w[4], w[7], ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 2)
+    _rhs_any(w[4], w[7], ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 2, pre)
     for j in range(n):
         w[4, j] = u[j] + h * w[7, j]
         w[5, j] = v[j] + h * w[2, j]
-    rhs(w[4], w[5], ex, END, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 3)
+    _rhs_any(w[4], w[5], ex, END, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 3, pre)
     h6 = h / 6.0
     for j in range(n):
         w[8, j] = u[j] + h6 * (v[j] + 2.0 * w[6, j] + 2.0 * w[7, j] + w[5, j])
@@ -433,7 +490,7 @@ def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, p
 @_jit
 def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c, s, mode, act, off, method, b,
             mesh, mesh_stage, omega, minv, acc0, body_offset, planets, mesh_offset, shaft,
-            ex, w, wx, cm, sm, ce, se,
+            ex, w, wx, cm, sm, ce, se, pre,
             counters, max_splits, out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, divergence_limit,
             turns, out_phase, out_turns, fault, window, kick_dir, kick_damp, ex_valid):
     """Advance by n_samples output samples; returns (samples done, events, status).
@@ -495,12 +552,13 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     hs = h
                     _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault,
                              faulty)
-                    rk4(h, u, v, ex, act, off, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w)
+                    rk4(h, u, v, ex, act, off, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
+                        pre)
                     counters[C_TRIALS] += 1
                 else:
                     # end the step where the quadratic Taylor prediction of a mesh changes contact
-                    rhs(u, v, ex, START, act, off, mesh, True, b, minv, acc0, body_offset, planets, mesh_offset,
-                        shaft, w, 0)
+                    fill_frozen(ex, START, act, off, mesh, pre)
+                    rhs_frozen(u, v, pre, START, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0)
                     mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, x0, xd0)
                     mesh_accel(w[0], ex, START, body_offset, planets, mesh_offset, xdd0)
                     hs = h
@@ -515,8 +573,10 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     while True:  # the step; redone shorter up to a contact change the prediction missed
                         _prepare(hs, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns,
                                  fault, faulty)
+                        fill_frozen(ex, MID, act, off, mesh, pre)
+                        fill_frozen(ex, END, act, off, mesh, pre)
                         rk4(hs, u, v, ex, act, off, mesh, True, b, minv, acc0, body_offset, planets, mesh_offset,
-                            shaft, w, True)
+                            shaft, w, pre, True)
                         counters[C_TRIALS] += 1
                         mesh_state(w[8], w[9], ex, END, body_offset, planets, mesh_offset, x1, xd1)
                         n_cand = 0
@@ -540,8 +600,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                                     n_cand += 1
                         if n_cand > 0:
                             # the mesh accelerations at the step's end, old modes: refine each crossing
-                            rhs(w[8], w[9], ex, END, act, off, mesh, True, b, minv, acc0, body_offset, planets,
-                                mesh_offset, shaft, w, 10)
+                            rhs_frozen(w[8], w[9], pre, END, minv, acc0, body_offset, planets, mesh_offset, shaft,
+                                       w, 10)
                             mesh_accel(w[10], ex, END, body_offset, planets, mesh_offset, xdd1)
                             kept = 0
                             for i in range(n_cand):
@@ -694,6 +754,7 @@ def empty_work(num_bodies: int, num_coords: int, num_meshes: int, num_stages: in
     """Scratch arrays for the kernel, allocated once per stepper."""
     return {
         "ex": np.zeros((3, 5, num_meshes)),
+        "pre": np.zeros((3, 3, num_meshes)),
         "w": np.zeros((11, num_bodies)),
         "wx": np.zeros((6, num_coords)),
         "cm": np.zeros(num_stages),

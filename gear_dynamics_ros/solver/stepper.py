@@ -353,7 +353,7 @@ class MeshStepper:
             self.phase, self._c, self._s, self.mode, self._act, self._off, self._method,
             self._backlash, self._mesh, self._mesh_stage, self._omega, self._minv, self._acc0,
             self._body_offset, self._planets, self._mesh_offset, self._shaft,
-            w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], self._counters, MAX_SPLITS_PER_STEP,
+            w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], w["pre"], self._counters, MAX_SPLITS_PER_STEP,
             out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
             self.turns, out_phase, out_turns, self._fault, max(self.switch_window, MIN_SWITCH_WINDOW) * self.step,
             self._kick_dir, self._kick_damp, self._ex_valid,
