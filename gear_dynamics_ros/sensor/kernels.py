@@ -38,11 +38,14 @@ def accelerometer(ring_forces, carrier, planet_angles, sensor_angle, width, sos_
     """Planet-pass window, housing resonance and anti-alias filter (second-order sections, transposed
     direct form II, the state layout of scipy.signal.sosfilt's zi), sample by sample."""
     two_pi = 2.0 * math.pi
+    inv_two_pi = 1.0 / two_pi
+    half = 0.5 * width
     for i in range(ring_forces.shape[0]):
         f = 0.0
         for p in range(ring_forces.shape[1]):
-            d = (carrier[i] + planet_angles[p] - sensor_angle + math.pi) % two_pi - math.pi
-            if abs(d) < 0.5 * width:
+            d = carrier[i] + planet_angles[p] - sensor_angle + math.pi
+            d = d - two_pi * math.floor(d * inv_two_pi) - math.pi  # wrapped to [-pi, pi), as % would
+            if abs(d) < half:
                 f += 0.5 * (1.0 + math.cos(two_pi * d / width)) * ring_forces[i, p]
         y = f
         for sos, zi in ((sos_res, zi_res), (sos_aa, zi_aa)):
