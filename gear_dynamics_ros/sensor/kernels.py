@@ -33,6 +33,17 @@ def mesh_forces(x, xdot, cos_phase, sin_phase, stage, k_mean, k_amp, cos_k, sin_
             out[i, l] = b_c * (k * g + c_w[l] * xdot[i, l])
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _sosfilt_sample(sos, zi, y):
+    """One sample through second-order sections (transposed direct form II)."""
+    for s in range(sos.shape[0]):
+        xin = y
+        y = sos[s, 0] * xin + zi[s, 0]
+        zi[s, 0] = sos[s, 1] * xin - sos[s, 4] * y + zi[s, 1]
+        zi[s, 1] = sos[s, 2] * xin - sos[s, 5] * y
+    return y
+
+
 @_jit
 def accelerometer(ring_forces, carrier, planet_angles, sensor_angle, width, sos_res, zi_res, sos_aa, zi_aa, out):
     """Planet-pass window, housing resonance and anti-alias filter (second-order sections, transposed
@@ -47,11 +58,4 @@ def accelerometer(ring_forces, carrier, planet_angles, sensor_angle, width, sos_
             d = d - two_pi * math.floor(d * inv_two_pi) - math.pi  # wrapped to [-pi, pi), as % would
             if abs(d) < half:
                 f += 0.5 * (1.0 + math.cos(two_pi * d / width)) * ring_forces[i, p]
-        y = f
-        for sos, zi in ((sos_res, zi_res), (sos_aa, zi_aa)):
-            for s in range(sos.shape[0]):
-                xin = y
-                y = sos[s, 0] * xin + zi[s, 0]
-                zi[s, 0] = sos[s, 1] * xin - sos[s, 4] * y + zi[s, 1]
-                zi[s, 1] = sos[s, 2] * xin - sos[s, 5] * y
-        out[i] = y
+        out[i] = _sosfilt_sample(sos_aa, zi_aa, _sosfilt_sample(sos_res, zi_res, f))
