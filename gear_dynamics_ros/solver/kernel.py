@@ -600,9 +600,10 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                                     n_cand += 1
                         if n_cand > 0:
                             # the mesh accelerations at the step's end, old modes: refine each crossing
-                            rhs_frozen(w[8], w[9], pre, END, minv, acc0, body_offset, planets, mesh_offset, shaft,
-                                       w, 10)
-                            mesh_accel(w[10], ex, END, body_offset, planets, mesh_offset, xdd1)
+                            # mesh accelerations at the step's end from RK4's last stage (old modes); the kicks
+                            # need them to O(sigma) relative only (measured: no change in the error against
+                            # a right-hand side evaluated at the end state)
+                            mesh_accel(w[3], ex, END, body_offset, planets, mesh_offset, xdd1)
                             kept = 0
                             for i in range(n_cand):
                                 l = cand[i]
