@@ -200,8 +200,9 @@ def rhs_frozen(u, v, pre, point, minv, acc0, body_offset, planets, mesh_offset, 
 
 
 @_inline
-def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, xd):
-    """xbar = A ubar - ebar and its tau-derivative, all coordinates."""
+def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, rx, xd, rxd):
+    """xbar = A ubar - ebar and its tau-derivative, all coordinates, into x[rx], xd[rxd] (rows of 2-d
+    arrays: a row view made per call costs reference counting)."""
     nst = body_offset.shape[0]
     for n in range(nst):
         sb = body_offset[n]
@@ -211,16 +212,16 @@ def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, xd):
         for i in range(npl):
             p = sb + 1 + i
             ls, lr = m0 + i, m0 + npl + i
-            x[ls] = u[sb] - u[p] - u[cb] - ex[point, E, ls]
-            xd[ls] = v[sb] - v[p] - v[cb] - ex[point, ED, ls]
-            x[lr] = u[p] - u[cb] - ex[point, E, lr]
-            xd[lr] = v[p] - v[cb] - ex[point, ED, lr]
+            x[rx, ls] = u[sb] - u[p] - u[cb] - ex[point, E, ls]
+            xd[rxd, ls] = v[sb] - v[p] - v[cb] - ex[point, ED, ls]
+            x[rx, lr] = u[p] - u[cb] - ex[point, E, lr]
+            xd[rxd, lr] = v[p] - v[cb] - ex[point, ED, lr]
     nm = mesh_offset[nst - 1] + 2 * planets[nst - 1]
     for j in range(nst - 1):
         cb = body_offset[j] + planets[j] + 1
         sb = body_offset[j + 1]
-        x[nm + j] = u[cb] - u[sb]
-        xd[nm + j] = v[cb] - v[sb]
+        x[rx, nm + j] = u[cb] - u[sb]
+        xd[rxd, nm + j] = v[cb] - v[sb]
 
 
 @_inline
@@ -234,13 +235,15 @@ def _rhs_any(u, v, ex, point, act, off, mesh, locate, b, minv, acc0, body_offset
 
 @_inline
 def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, pre,
-        have_k1=False):
+        have_k1, wu, wv1, wv2, wv3):
     """One RK4 step; ex must hold START, MID, END. Result in w[8] (u), w[9] (v).
 
     With have_k1, w[0] already holds the accelerations at the start (they do not depend on h). With
     locate, the frozen-mode table pre must hold START, MID, END (fill_frozen).
     """
     # rows of w: 0-3 stage accelerations, 4 trial u, 5 trial v, 6-7 stage velocities, 8-9 result
+    # wu, wv1, wv2, wv3: the rows w[4], w[6], w[7], w[5], made once by the caller (a row view made
+    # here, on every step, costs reference counting)
     n = u.shape[0]
     hh = 0.5 * h
     if not have_k1:
@@ -248,15 +251,15 @@ def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets
     for j in range(n):
         w[4, j] = u[j] + hh * v[j]
         w[6, j] = v[j] + hh * w[0, j]
-    _rhs_any(w[4], w[6], ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 1, pre)
+    _rhs_any(wu, wv1, ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 1, pre)
     for j in range(n):
         w[4, j] = u[j] + hh * w[6, j]
         w[7, j] = v[j] + hh * w[1, j]
-    _rhs_any(w[4], w[7], ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 2, pre)
+    _rhs_any(wu, wv2, ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 2, pre)
     for j in range(n):
         w[4, j] = u[j] + h * w[7, j]
         w[5, j] = v[j] + h * w[2, j]
-    _rhs_any(w[4], w[5], ex, END, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 3, pre)
+    _rhs_any(wu, wv3, ex, END, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 3, pre)
     h6 = h / 6.0
     for j in range(n):
         w[8, j] = u[j] + h6 * (v[j] + 2.0 * w[6, j] + 2.0 * w[7, j] + w[5, j])
@@ -508,6 +511,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     nm = mesh.shape[0]
     nbod = u.shape[0]
     x0, xd0, x1, xd1, xdd0, xdd1 = wx[0], wx[1], wx[2], wx[3], wx[4], wx[5]
+    w0, w3, w4, w5, w6, w7, w8, w9 = w[0], w[3], w[4], w[5], w[6], w[7], w[8], w[9]
     faulty = False
     for l in range(fault.shape[0]):
         if fault[l, F_PERIOD] != 0.0:
@@ -553,14 +557,14 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault,
                              faulty)
                     rk4(h, u, v, ex, act, off, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
-                        pre)
+                        pre, False, w4, w6, w7, w5)
                     counters[C_TRIALS] += 1
                 else:
                     # end the step where the quadratic Taylor prediction of a mesh changes contact
                     fill_frozen(ex, START, act, off, mesh, pre)
                     rhs_frozen(u, v, pre, START, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0)
-                    mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, x0, xd0)
-                    mesh_accel(w[0], ex, START, body_offset, planets, mesh_offset, xdd0)
+                    mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, wx, 0, wx, 1)
+                    mesh_accel(w0, ex, START, body_offset, planets, mesh_offset, xdd0)
                     hs = h
                     for l in range(nm):
                         # most meshes cannot reach a bound within the step: a cheap bound first
@@ -576,9 +580,9 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                         fill_frozen(ex, MID, act, off, mesh, pre)
                         fill_frozen(ex, END, act, off, mesh, pre)
                         rk4(hs, u, v, ex, act, off, mesh, True, b, minv, acc0, body_offset, planets, mesh_offset,
-                            shaft, w, pre, True)
+                            shaft, w, pre, True, w4, w6, w7, w5)
                         counters[C_TRIALS] += 1
-                        mesh_state(w[8], w[9], ex, END, body_offset, planets, mesh_offset, x1, xd1)
+                        mesh_state(w8, w9, ex, END, body_offset, planets, mesh_offset, wx, 2, wx, 3)
                         n_cand = 0
                         if splits >= max_splits:
                             break
@@ -603,7 +607,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                             # mesh accelerations at the step's end from RK4's last stage (old modes); the kicks
                             # need them to O(sigma) relative only (measured: no change in the error against
                             # a right-hand side evaluated at the end state)
-                            mesh_accel(w[3], ex, END, body_offset, planets, mesh_offset, xdd1)
+                            mesh_accel(w3, ex, END, body_offset, planets, mesh_offset, xdd1)
                             kept = 0
                             for i in range(n_cand):
                                 l = cand[i]
@@ -713,9 +717,9 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 if n_ev < ev_tau.shape[0]:
                     ev_tau[n_ev] = st[0]
                     if early:
-                        mesh_state(w[8], w[9], ex, START, body_offset, planets, mesh_offset, ev_x[n_ev], ev_xd[n_ev])
+                        mesh_state(w8, w9, ex, START, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
                     else:
-                        mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, ev_x[n_ev], ev_xd[n_ev])
+                        mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
                     n_ev += 1
                 else:
                     status = STATUS_EVENT_OVERFLOW
@@ -742,9 +746,9 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             out_phase[k, n] = phase[n]
             out_turns[k, n] = turns[n]
         if early:
-            mesh_state(w[8], w[9], ex, START, body_offset, planets, mesh_offset, out_x[k], out_xd[k])
+            mesh_state(w8, w9, ex, START, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
         else:
-            mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, out_x[k], out_xd[k])
+            mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
         for l in range(out_x.shape[1]):
             if not (abs(out_x[k, l]) <= divergence_limit and abs(out_xd[k, l]) <= divergence_limit):
                 return k + 1, n_ev, STATUS_DIVERGED

@@ -164,8 +164,10 @@ class MeshStepper:
         ex = np.empty_like(self._work["ex"])  # not the kernel's: its START carries over between calls
         kernel.excitation(self._c, self._s, self._omega, self._mesh_stage, self._mesh, ex, kernel.START)
         kernel.apply_faults(ex, kernel.START, 0.0, self.phase, self.turns, self._omega, self._mesh_stage, self._fault)
-        kernel.mesh_state(self.u, self.v, ex, kernel.START, self._body_offset, self._planets, self._mesh_offset, x, xd)
-        return x, xd
+        x, xd = np.empty((1, nc)), np.empty((1, nc))
+        kernel.mesh_state(self.u, self.v, ex, kernel.START, self._body_offset, self._planets, self._mesh_offset,
+                          x, 0, xd, 0)
+        return x[0], xd[0]
 
     def get_state(self) -> dict[str, np.ndarray]:
         """A copy of the full state (for continuation and restarts)."""
