@@ -62,16 +62,18 @@ _inline = nb.njit(cache=True, nogil=True, inline="always", fastmath={"contract",
 
 
 @_inline
-def excitation(c, s, omega, mesh_stage, mesh, ex, point):
-    """Fill ex[point] from stage phase cosines c and sines s."""
+def excitation(c, s, omega, mesh_stage, mesh, ex, point, derivs=True):
+    """Fill ex[point] from stage phase cosines c and sines s; d2ebar/dtau2 and dkappa/dtau only with
+    derivs (they serve predictions and kicks, at the start and end of a step, not the middle)."""
     for l in range(mesh.shape[0]):
         n = mesh_stage[l]
         cn, sn = c[n], s[n]
         ex[point, E, l] = mesh[l, PRE] * sn + mesh[l, PIM] * cn
         ex[point, ED, l] = omega[n] * (mesh[l, PRE] * cn - mesh[l, PIM] * sn)
         ex[point, KAP, l] = mesh[l, KM] + mesh[l, KRE] * cn - mesh[l, KIM] * sn
-        ex[point, EDD, l] = -omega[n] * omega[n] * ex[point, E, l]
-        ex[point, KD, l] = -omega[n] * (mesh[l, KRE] * sn + mesh[l, KIM] * cn)
+        if derivs:
+            ex[point, EDD, l] = -omega[n] * omega[n] * ex[point, E, l]
+            ex[point, KD, l] = -omega[n] * (mesh[l, KRE] * sn + mesh[l, KIM] * cn)
 
 
 @_inline
@@ -483,7 +485,7 @@ def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, p
         sm[n] = s[n] * rc + c[n] * rs
         ce[n] = cm[n] * rc - sm[n] * rs
         se[n] = sm[n] * rc + cm[n] * rs
-    excitation(cm, sm, omega, mesh_stage, mesh, ex, MID)
+    excitation(cm, sm, omega, mesh_stage, mesh, ex, MID, False)
     excitation(ce, se, omega, mesh_stage, mesh, ex, END)
     if faulty:
         apply_faults(ex, MID, 0.5 * h, phase, turns, omega, mesh_stage, fault)
