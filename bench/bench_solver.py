@@ -59,7 +59,8 @@ def main() -> None:
     print(f"# solver benchmark, paper preset (xi 0.1, omega_m 1.06), {os.cpu_count()} cores, one thread")
     rows = []
     for label, sets in (
-        ("default (locate, h=0.22)", []),
+        ("default (locate, switch window 0.5, h=0.22)", []),
+        ("locate, switch window 0 (every change cut), h=0.22", ["switch_window=0"]),
         ("locate, h=0.33", ["max_step=0.34"]),
         ("plain RK4, h=0.22", ["contact_method=plain"]),
         ("plain RK4, h=0.033", ["contact_method=plain", "max_step=0.034"]),
@@ -68,8 +69,8 @@ def main() -> None:
         n = round(args.seconds * probe.sample_rate)
         wall, st = run_stepper(sets, n)
         rtf = args.seconds / wall
-        rows.append((label, st.step, st.stats.trials / wall, st.stats.trials / st.stats.steps, rtf))
-    print("\n| configuration | step (tau) | RK4 steps/s | steps per nominal step | real-time factor at 51.2 kHz |")
+        rows.append((label, st.step, st.stats.trials / wall, st.stats.trials / (n * st.sub_steps), rtf))
+    print("\n| configuration | step (tau) | RK4 steps/s | RK4 steps per nominal step | real-time factor at 51.2 kHz |")
     print("|---|---|---|---|---|")
     for label, h, sps, ratio, rtf in rows:
         print(f"| {label} | {h:.4f} | {sps / 1e6:.2f} M | {ratio:.2f} | {rtf:.2f} |")
