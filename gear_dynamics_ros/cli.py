@@ -132,7 +132,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "wall_s": wall,
         "real_time_factor": simulated / wall if wall > 0 else float("inf"),
         "rk4_steps": stepper.stats.trials,
-        "contact_changes": stepper.stats.crossings,
+        "contact_changes": stepper.stats.kicks + stepper.stats.grazes,
+        "contact_changes_located": stepper.stats.crossings,
         "initial_x": [round(float(v), 9) for v in stepper.initial_x],
         "out": args.out,
     }
@@ -145,7 +146,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
               f"{stepper.sample_rate:g} Hz = {summary['recorded_span_s']:.6f} s recorded")
         print(f"  simulated   {simulated:.6f} s in {wall:.3f} s wall: real-time factor {summary['real_time_factor']:.2f}")
         print(f"  integrator  RK4, step {stepper.step:.4f} tau, contacts '{params.contact_method}', "
-              f"{stepper.stats.trials} steps, {stepper.stats.crossings} contact changes")
+              f"{stepper.stats.trials} steps, {stepper.stats.kicks + stepper.stats.grazes} contact changes "
+              f"({stepper.stats.crossings} of them located and the step redone)")
         spread = summary["poincare_x_r1p1_spread"]
         print(f"  poincare    {len(block.poincare_tau)} events; x_r1p1 spread {spread:.3g}" if spread is not None
               else "  poincare    0 events")

@@ -50,9 +50,9 @@ class SampleBlock:
 class StepperStats:
     steps: int = 0  # accepted steps (including cut ones)
     trials: int = 0  # RK4 steps computed, including those redone at a crossing
-    crossings: int = 0  # contact changes located
+    crossings: int = 0  # contact changes located on the interpolant (the step redone up to them)
     grazes: int = 0  # crossings at the very start of a step (mode switched in place)
-    kicks: int = 0  # contact changes switched at a step's end with the correcting kick
+    kicks: int = 0  # contact changes switched at a step's end with the correcting kick (located ones too)
     restarts: int = 0  # divergence restarts
     extra: dict = field(default_factory=dict)
 
