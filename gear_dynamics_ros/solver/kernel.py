@@ -14,10 +14,15 @@ mesh (-1: negative flank in contact, 0: inside the clearance, +1: positive
 flank in contact).
 
 With METHOD_LOCATE, the right-hand side uses the frozen mode of each mesh (a
-smooth function); a trial step is checked for contact changes, and a step that
-contains one is cut at the first crossing, found by safeguarded Newton on the
-cubic Hermite interpolant of the mesh displacement, and the mode switched there.
-This keeps RK4's fourth order across the backlash kinks. With METHOD_PLAIN,
+smooth function) and every mode change happens at a step boundary. A step ends
+early where the quadratic Taylor prediction of a mesh leaves its mode in the
+first part of the step. At the end of a step, a mesh that crossed its bound
+within ``window`` ago, or will within ``window``, is switched there with the
+correcting kick of _switch_kick. Any other change (grazing, a missed
+prediction) is located by safeguarded Newton on the cubic Hermite interpolant of
+the mesh displacement and the step redone up to it. This keeps RK4's fourth
+order across the backlash kinks at about one extra RK4 step per change.
+With METHOD_PLAIN,
 g(x) is evaluated at every stage, as plain fixed-step RK4 does (second order at
 the kinks; kept to show the difference).
 

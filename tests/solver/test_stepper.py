@@ -193,3 +193,34 @@ def test_numerical_map_is_smooth_in_the_initial_state():
         b.set_state(s)
         growth.append([np.abs(a.next_section() - b.next_section()).max() / d for _ in range(6)])
     assert np.allclose(growth[0], growth[1], rtol=0.05), growth
+
+
+def test_contact_changes_are_switched_at_step_ends_with_one_rk4_step_each(reference_50):
+    """The default window switches nearly every change at a step's end (the kick), so a step with a change
+    costs about one RK4 step; window 0 cuts at every change. Both meet the reference alike."""
+    fast, cut = stepper(), stepper("switch_window=0")
+    err_fast, err_cut = max_error(fast, reference_50), max_error(cut, reference_50)
+    nominal = len(reference_50[0]) * fast.sub_steps
+    changes = fast.stats.kicks + fast.stats.grazes
+    print(f"window 0.5: error {err_fast:.2e}, {fast.stats.trials / nominal:.2f} RK4 steps per nominal step, "
+          f"{changes} changes, {fast.stats.crossings} located; window 0: error {err_cut:.2e}, "
+          f"{cut.stats.trials / nominal:.2f}")
+    assert changes > 0.5 * nominal  # this operating point changes contact about once per step
+    assert fast.stats.trials / nominal < 1.2
+    assert cut.stats.trials / nominal > 2.0
+    assert fast.stats.crossings < 0.05 * changes
+    assert err_fast <= 1e-4 and err_cut <= 1e-4
+
+
+@pytest.mark.slow
+def test_time_varying_stiffness_meets_the_reference():
+    """k_a / k_m = 0.2: the kick carries the stiffness's own rate of change (dkappa/dtau)."""
+    p = reference_model.load_params(PAPER)
+    p["k_a_ratio"] = 0.2
+    ref = reference_model.build(p)
+    st = stepper("k_a_ratio=0.2")
+    block = st.advance_periods(50)
+    x_ref, xd_ref = ref.solve(block.tau)
+    err = max(np.abs(block.x - x_ref).max(), np.abs(block.xdot - xd_ref).max())
+    print(f"k_a_ratio 0.2: max error {err:.2e}")
+    assert err <= 1e-4
