@@ -9,7 +9,6 @@ the running indicator window) carries over between blocks.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -54,14 +53,18 @@ class SensorChain:
             for n in range(stages)
         ]
         self.ring_columns = [np.flatnonzero((train.kind == RING_PLANET) & (train.stage == n)) for n in range(stages)]
+        self._damping_xi, self._damping = None, None
         self._last_angle: float | None = None
         self._last_t: float | None = None
-        self._window = deque(maxlen=max(16, int(indicator_window_s * stepper.sample_rate)))
+        self._window = np.zeros(max(16, int(indicator_window_s * stepper.sample_rate)))  # a ring buffer
+        self._window_filled = 0  # samples written so far (the newest ends at _window_filled % size)
 
     def process(self, block: SampleBlock) -> SensorOutput:
         st = self.stepper
         t = st.seconds(block.tau)
-        force = mesh_forces(self.scales, block.x, block.xdot, block.phase, st.backlash, st.train.damping(st.xi))
+        if self._damping_xi != st.xi:
+            self._damping_xi, self._damping = st.xi, st.train.damping(st.xi)
+        force = mesh_forces(self.scales, block.x, block.xdot, block.phase, st.backlash, self._damping)
         acc = np.column_stack([
             a.process(force[:, cols], carrier_angle(st.train, n, block.phase, block.turns))
             for n, (a, cols) in enumerate(zip(self.accelerometers, self.ring_columns))
@@ -74,14 +77,31 @@ class SensorChain:
             pulses = once_per_revolution(t, angle)
         if len(t):
             self._last_angle, self._last_t = float(angle[-1]), float(t[-1])
-            self._window.extend(acc[:, 0])  # the indicators watch the stage-1 sensor
+            self._remember(acc[:, 0])  # the indicators watch the stage-1 sensor
         return SensorOutput(t, force, displacements_m(self.scales, block.x), acc, np.mod(angle, 2 * math.pi), pulses)
+
+    def _remember(self, samples: np.ndarray) -> None:
+        size = len(self._window)
+        samples = samples[-size:]
+        start = self._window_filled % size
+        first = min(len(samples), size - start)
+        self._window[start:start + first] = samples[:first]
+        self._window[:len(samples) - first] = samples[first:]
+        self._window_filled += len(samples)
+
+    def _recent(self) -> np.ndarray:
+        """The window's samples, oldest first."""
+        size = len(self._window)
+        if self._window_filled < size:
+            return self._window[:self._window_filled].copy()
+        start = self._window_filled % size
+        return np.concatenate([self._window[start:], self._window[:start]])
 
     def indicators(self) -> dict[str, float] | None:
         """Condition indicators of the stage-1 accelerometer over the last window (None until it has data)."""
-        if len(self._window) < 1024:
+        if min(self._window_filled, len(self._window)) < 1024:
             return None
         st = self.stepper
         mesh_hz = st.omega_m * st.train.w_d / (2 * math.pi)
         carrier_hz = mesh_hz / st.train.params.ring_teeth[0]
-        return condition_indicators(np.asarray(self._window), st.sample_rate, mesh_hz, carrier_hz)
+        return condition_indicators(self._recent(), st.sample_rate, mesh_hz, carrier_hz)

@@ -25,11 +25,14 @@ class PhysicalScales:
     stiffness_phase: np.ndarray  # rad
     stage: np.ndarray
     is_shaft: np.ndarray
+    cos_stiffness_phase: np.ndarray
+    sin_stiffness_phase: np.ndarray
 
     @classmethod
     def of(cls, train: GearTrain) -> PhysicalScales:
         return cls(train.nominal_clearance, train.w_d, train.mean_stiffness, train.stiffness_amplitude,
-                   train.stiffness_phase, train.stage, train.kind == SHAFT)
+                   train.stiffness_phase, train.stage, train.kind == SHAFT, np.cos(train.stiffness_phase),
+                   np.sin(train.stiffness_phase))
 
 
 def backlash_function(x: np.ndarray, b: float) -> np.ndarray:
@@ -49,8 +52,8 @@ def mesh_forces(scales: PhysicalScales, x: np.ndarray, xdot: np.ndarray, phase: 
     out = np.empty_like(x)
     # cos(phi_n + phi_k) from the stages' cos and sin: two transcendental calls per stage and sample
     kernels.mesh_forces(np.ascontiguousarray(x), np.ascontiguousarray(xdot), np.cos(phase), np.sin(phase),
-                        scales.stage, scales.k_mean, scales.k_amp, np.cos(scales.stiffness_phase),
-                        np.sin(scales.stiffness_phase), scales.is_shaft, float(backlash),
+                        scales.stage, scales.k_mean, scales.k_amp, scales.cos_stiffness_phase,
+                        scales.sin_stiffness_phase, scales.is_shaft, float(backlash),
                         np.asarray(damping, dtype=float) * scales.w_d, scales.b_c, out)
     return out
 

@@ -134,3 +134,15 @@ def test_compiled_chain_equals_the_numpy_and_scipy_formulation():
     f = fresh.force_at_sensor(out.force[:, 3:6], carrier_angle(st.train, 0, block.phase, block.turns))
     y = signal.sosfilt(fresh._aa, signal.sosfilt(fresh._res, f))
     assert np.allclose(out.acceleration[:, 0], y, rtol=1e-10, atol=1e-9 * np.abs(y).max())
+
+
+def test_indicator_window_keeps_the_latest_samples_in_order():
+    st, _, _, chain = run(seconds=0.01)
+    size = len(chain._window)
+    chain._window_filled = 0
+    pieces = [np.arange(n, dtype=float) + 1000.0 * i for i, n in enumerate((100, size - 50, 300, 2 * size + 7))]
+    seen = []
+    for p in pieces:
+        chain._remember(p)
+        seen.extend(p)
+        assert np.array_equal(chain._recent(), np.asarray(seen[-size:]))
