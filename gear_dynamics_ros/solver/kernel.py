@@ -50,7 +50,9 @@ KM, KRE, KIM, PRE, PIM, ZETA = range(6)
 F_PERIOD, F_RESIDUE, F_STIFFNESS, F_ERROR, F_PHASE = range(5)
 
 # the rotated cos/sin of the stage phases are recomputed from the phases every this many samples
+# (a power of two: the test is a bit mask)
 RESYNC_SAMPLES = 64
+assert RESYNC_SAMPLES & (RESYNC_SAMPLES - 1) == 0
 
 # counter slots
 C_STEPS, C_TRIALS, C_CROSSINGS, C_GRAZES, C_KICKS = range(5)
@@ -70,15 +72,23 @@ _inline = nb.njit(cache=True, nogil=True, inline="always", fastmath={"contract",
 def excitation(c, s, omega, mesh_stage, mesh, ex, point, derivs=True):
     """Fill ex[point] from stage phase cosines c and sines s; d2ebar/dtau2 and dkappa/dtau only with
     derivs (they serve predictions and kicks, at the start and end of a step, not the middle)."""
-    for l in range(mesh.shape[0]):
+    # stage by stage, so that the stage's cos, sin and omega stay in registers (a store into ex could
+    # alias them otherwise); mesh_stage is what the meshes of a stage share
+    l = 0
+    nm = mesh.shape[0]
+    while l < nm:
         n = mesh_stage[l]
-        cn, sn = c[n], s[n]
-        ex[point, E, l] = mesh[l, PRE] * sn + mesh[l, PIM] * cn
-        ex[point, ED, l] = omega[n] * (mesh[l, PRE] * cn - mesh[l, PIM] * sn)
-        ex[point, KAP, l] = mesh[l, KM] + mesh[l, KRE] * cn - mesh[l, KIM] * sn
-        if derivs:
-            ex[point, EDD, l] = -omega[n] * omega[n] * ex[point, E, l]
-            ex[point, KD, l] = -omega[n] * (mesh[l, KRE] * sn + mesh[l, KIM] * cn)
+        cn, sn, wn = c[n], s[n], omega[n]
+        while l < nm and mesh_stage[l] == n:
+            pre_, pim, kre, kim = mesh[l, PRE], mesh[l, PIM], mesh[l, KRE], mesh[l, KIM]
+            e = pre_ * sn + pim * cn
+            ex[point, E, l] = e
+            ex[point, ED, l] = wn * (pre_ * cn - pim * sn)
+            ex[point, KAP, l] = mesh[l, KM] + kre * cn - kim * sn
+            if derivs:
+                ex[point, EDD, l] = -wn * wn * e
+                ex[point, KD, l] = -wn * (kre * sn + kim * cn)
+            l += 1
 
 
 @_inline
@@ -216,13 +226,16 @@ def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, rx, xd, rx
         npl = planets[n]
         cb = sb + npl + 1
         m0 = mesh_offset[n]
+        us, uc, vs, vc = u[sb], u[cb], v[sb], v[cb]
         for i in range(npl):
             p = sb + 1 + i
             ls, lr = m0 + i, m0 + npl + i
-            x[rx, ls] = u[sb] - u[p] - u[cb] - ex[point, E, ls]
-            xd[rxd, ls] = v[sb] - v[p] - v[cb] - ex[point, ED, ls]
-            x[rx, lr] = u[p] - u[cb] - ex[point, E, lr]
-            xd[rxd, lr] = v[p] - v[cb] - ex[point, ED, lr]
+            up, vp = u[p], v[p]
+            es, eds, er, edr = ex[point, E, ls], ex[point, ED, ls], ex[point, E, lr], ex[point, ED, lr]
+            x[rx, ls] = us - up - uc - es
+            xd[rxd, ls] = vs - vp - vc - eds
+            x[rx, lr] = up - uc - er
+            xd[rxd, lr] = vp - vc - edr
     nm = mesh_offset[nst - 1] + 2 * planets[nst - 1]
     for j in range(nst - 1):
         cb = body_offset[j] + planets[j] + 1
@@ -739,7 +752,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 whole = math.floor(phase[n] / TWO_PI)
                 phase[n] -= TWO_PI * whole
                 turns[n] += int(whole)
-        if sample_index[0] % RESYNC_SAMPLES == 0:
+        if sample_index[0] & (RESYNC_SAMPLES - 1) == 0:
             # resynchronise the rotated cos/sin with the integrated phases (by sample index, so that how a
             # run is split into calls does not change the result); in between, ex[START] is the last END
             for n in range(nst):
