@@ -255,8 +255,8 @@ def _rhs_any(u, v, ex, point, act, off, mesh, locate, b, minv, acc0, body_offset
 
 @_inline
 def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, pre,
-        have_k1, wu, wv1, wv2, wv3):
-    """One RK4 step; ex must hold START, MID, END. Result in w[8] (u), w[9] (v).
+        have_k1, wu, wv1, wv2, wv3, ps, pe):
+    """One RK4 step; ex must hold rows ps (start), MID, pe (end). Result in w[8] (u), w[9] (v).
 
     With have_k1, w[0] already holds the accelerations at the start (they do not depend on h). With
     locate, the frozen-mode table pre must hold START, MID, END (fill_frozen).
@@ -267,7 +267,7 @@ def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets
     n = u.shape[0]
     hh = 0.5 * h
     if not have_k1:
-        _rhs_any(u, v, ex, START, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0, pre)
+        _rhs_any(u, v, ex, ps, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0, pre)
     for j in range(n):
         w[4, j] = u[j] + hh * v[j]
         w[6, j] = v[j] + hh * w[0, j]
@@ -279,7 +279,7 @@ def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets
     for j in range(n):
         w[4, j] = u[j] + h * w[7, j]
         w[5, j] = v[j] + h * w[2, j]
-    _rhs_any(wu, wv3, ex, END, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 3, pre)
+    _rhs_any(wu, wv3, ex, pe, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 3, pre)
     h6 = h / 6.0
     for j in range(n):
         w[8, j] = u[j] + h6 * (v[j] + 2.0 * w[6, j] + 2.0 * w[7, j] + w[5, j])
@@ -487,8 +487,8 @@ def _region(x, b):
 
 
 @_inline
-def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault, faulty):
-    """Phase cos/sin at the middle and end of a step of size h, and ex there.
+def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault, faulty, pe):
+    """Phase cos/sin at the middle and end of a step of size h, and ex there (the end in row pe).
 
     rot[0], rot[1] hold cos, sin of omega h_nom / 2 (the nominal step's rotation).
     """
@@ -504,10 +504,10 @@ def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, p
         ce[n] = cm[n] * rc - sm[n] * rs
         se[n] = sm[n] * rc + cm[n] * rs
     excitation(cm, sm, omega, mesh_stage, mesh, ex, MID, False)
-    excitation(ce, se, omega, mesh_stage, mesh, ex, END)
+    excitation(ce, se, omega, mesh_stage, mesh, ex, pe)
     if faulty:
         apply_faults(ex, MID, 0.5 * h, phase, turns, omega, mesh_stage, fault)
-        apply_faults(ex, END, h, phase, turns, omega, mesh_stage, fault)
+        apply_faults(ex, pe, h, phase, turns, omega, mesh_stage, fault)
 
 
 @_jit
@@ -543,10 +543,13 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     for n in range(nst):
         rot[0, n] = math.cos(0.5 * omega[n] * h_nom)
         rot[1, n] = math.sin(0.5 * omega[n] * h_nom)
-    if ex_valid[0] == 0:  # otherwise ex[START] is the last call's END: the same as one call throughout
-        excitation(c, s, omega, mesh_stage, mesh, ex, START)
+    ps = ex_valid[1]  # the excitation rows of a step's start and end take turns (0 and 2; MID is 1)
+    pe = 2 - ps
+    pre_ok = False  # pre[ps] holds the frozen-mode table of the current modes
+    if ex_valid[0] == 0:  # otherwise ex[ps] is the last call's end: the same as one call throughout
+        excitation(c, s, omega, mesh_stage, mesh, ex, ps)
         if faulty:
-            apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
+            apply_faults(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
         ex_valid[0] = 1
     cand = np.empty(nm, dtype=np.int64)  # meshes that change contact at the end of the step
     cand_mode = np.empty(nm, dtype=np.int64)
@@ -575,16 +578,18 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 if method == METHOD_PLAIN:
                     hs = h
                     _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault,
-                             faulty)
+                             faulty, pe)
                     rk4(h, u, v, ex, act, off, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
-                        pre, False, w4, w6, w7, w5)
+                        pre, False, w4, w6, w7, w5, ps, pe)
                     counters[C_TRIALS] += 1
                 else:
                     # end the step where the quadratic Taylor prediction of a mesh changes contact
-                    fill_frozen(ex, START, act, off, mesh, pre)
-                    rhs_frozen(u, v, pre, START, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0)
-                    mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, wx, 0, wx, 1)
-                    mesh_accel(w0, ex, START, body_offset, planets, mesh_offset, xdd0)
+                    if not pre_ok:
+                        fill_frozen(ex, ps, act, off, mesh, pre)
+                    pre_ok = False
+                    rhs_frozen(u, v, pre, ps, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0)
+                    mesh_state(u, v, ex, ps, body_offset, planets, mesh_offset, wx, 0, wx, 1)
+                    mesh_accel(w0, ex, ps, body_offset, planets, mesh_offset, xdd0)
                     hs = h
                     for l in range(nm):
                         # most meshes cannot reach a bound within the step: a cheap bound first
@@ -596,13 +601,13 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     graze = -1
                     while True:  # the step; redone shorter up to a contact change the prediction missed
                         _prepare(hs, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns,
-                                 fault, faulty)
+                                 fault, faulty, pe)
                         fill_frozen(ex, MID, act, off, mesh, pre)
-                        fill_frozen(ex, END, act, off, mesh, pre)
+                        fill_frozen(ex, pe, act, off, mesh, pre)
                         rk4(hs, u, v, ex, act, off, mesh, True, b, minv, acc0, body_offset, planets, mesh_offset,
-                            shaft, w, pre, True, w4, w6, w7, w5)
+                            shaft, w, pre, True, w4, w6, w7, w5, ps, pe)
                         counters[C_TRIALS] += 1
-                        mesh_state(w8, w9, ex, END, body_offset, planets, mesh_offset, wx, 2, wx, 3)
+                        mesh_state(w8, w9, ex, pe, body_offset, planets, mesh_offset, wx, 2, wx, 3)
                         n_cand = 0
                         if splits >= max_splits:
                             break
@@ -627,7 +632,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                             # mesh accelerations at the step's end from RK4's last stage (old modes); the kicks
                             # need them to O(sigma) relative only (measured: no change in the error against
                             # a right-hand side evaluated at the end state)
-                            mesh_accel(w3, ex, END, body_offset, planets, mesh_offset, xdd1)
+                            mesh_accel(w3, ex, pe, body_offset, planets, mesh_offset, xdd1)
                             kept = 0
                             for i in range(n_cand):
                                 l = cand[i]
@@ -668,14 +673,15 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     c[n] = ce[n]
                     s[n] = se[n]
                     phase[n] += omega[n] * hs
-                for q in range(ex.shape[1]):
-                    for l in range(nm):
-                        ex[START, q, l] = ex[END, q, l]
+                ps, pe = pe, ps  # the end's excitation (and frozen-mode table) is the next start's
+                ex_valid[1] = ps
+                pre_ok = True
                 if method == METHOD_LOCATE:
                     if splits >= max_splits:  # the cuts ran out: take the modes the step ends in
                         n_cand = 0
                         for l in range(nm):
                             r = _region(x1[l], b)
+                            pre_ok = False
                             if r != mode[l]:
                                 mode[l] = r
                                 act[l] = 1.0 if r != 0 else 0.0
@@ -685,7 +691,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     for i in range(n_cand):
                         if cand_sig[i] >= 0.0:
                             l = cand[i]
-                            _switch_kick(l, mode[l], cand_mode[i], ex[END, KAP, l], ex[END, KD, l], xd1[l], xdd1[l],
+                            _switch_kick(l, mode[l], cand_mode[i], ex[ps, KAP, l], ex[ps, KD, l], xd1[l], xdd1[l],
                                          cand_sig[i], kick_dir, kick_damp, u, v)
                             counters[C_KICKS] += 1
                     # due within the window: switch now, the kick correcting for switching early. Until the
@@ -712,9 +718,11 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                                     w[8, q] = u[q]
                                     w[9, q] = v[q]
                             l = cand[i]
-                            _switch_kick(l, mode[l], cand_mode[i], ex[END, KAP, l], ex[END, KD, l], xd1[l], xdd1[l],
+                            _switch_kick(l, mode[l], cand_mode[i], ex[ps, KAP, l], ex[ps, KD, l], xd1[l], xdd1[l],
                                          cand_sig[i], kick_dir, kick_damp, u, v)
                             counters[C_KICKS] += 1
+                    if n_cand > 0:
+                        pre_ok = False
                     for i in range(n_cand):
                         l = cand[i]
                         nmode = cand_mode[i]
@@ -727,19 +735,20 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             st[0] = target
             # ----
             if is_event:
+                pre_ok = False
                 phase[0] = 0.0  # exactly 2 pi k
                 turns[0] += 1
                 c[0] = 1.0
                 s[0] = 0.0
-                excitation(c, s, omega, mesh_stage, mesh, ex, START)
+                excitation(c, s, omega, mesh_stage, mesh, ex, ps)
                 if faulty:
-                    apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
+                    apply_faults(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
                 if n_ev < ev_tau.shape[0]:
                     ev_tau[n_ev] = st[0]
                     if early:
-                        mesh_state(w8, w9, ex, START, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
+                        mesh_state(w8, w9, ex, ps, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
                     else:
-                        mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
+                        mesh_state(u, v, ex, ps, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
                     n_ev += 1
                 else:
                     status = STATUS_EVENT_OVERFLOW
@@ -754,21 +763,22 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 turns[n] += int(whole)
         if sample_index[0] & (RESYNC_SAMPLES - 1) == 0:
             # resynchronise the rotated cos/sin with the integrated phases (by sample index, so that how a
-            # run is split into calls does not change the result); in between, ex[START] is the last END
+            # run is split into calls does not change the result); in between, ex[ps] is the last pe
+            pre_ok = False
             for n in range(nst):
                 c[n] = math.cos(phase[n])
                 s[n] = math.sin(phase[n])
-            excitation(c, s, omega, mesh_stage, mesh, ex, START)
+            excitation(c, s, omega, mesh_stage, mesh, ex, ps)
             if faulty:
-                apply_faults(ex, START, 0.0, phase, turns, omega, mesh_stage, fault)
+                apply_faults(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
         out_tau[k] = st[0]
         for n in range(nst):  # mesh phase = 2 pi turns + phase: which tooth is in mesh, where the carrier is
             out_phase[k, n] = phase[n]
             out_turns[k, n] = turns[n]
         if early:
-            mesh_state(w8, w9, ex, START, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
+            mesh_state(w8, w9, ex, ps, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
         else:
-            mesh_state(u, v, ex, START, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
+            mesh_state(u, v, ex, ps, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
         for l in range(out_x.shape[1]):
             if not (abs(out_x[k, l]) <= divergence_limit and abs(out_xd[k, l]) <= divergence_limit):
                 return k + 1, n_ev, STATUS_DIVERGED

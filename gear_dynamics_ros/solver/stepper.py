@@ -104,8 +104,9 @@ class MeshStepper:
         self._is_shaft = tr.kind == SHAFT
 
         self._work = kernel.empty_work(nbod, nc, nm, nst)
-        # 0: the kernel recomputes the excitation at the start (after any change of phase or excitation)
-        self._ex_valid = np.zeros(1, dtype=np.int64)
+        # [0] = 0: the kernel recomputes the excitation at the start (after any change of phase or
+        # excitation); [1]: which of its rows (0 or 2) holds the start
+        self._ex_valid = np.zeros(2, dtype=np.int64)
         self._counters = np.zeros(5, dtype=np.int64)
         self.stats = StepperStats()
         self._xi = params.xi
