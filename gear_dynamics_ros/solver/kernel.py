@@ -546,6 +546,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     ps = ex_valid[1]  # the excitation rows of a step's start and end take turns (0 and 2; MID is 1)
     pe = 2 - ps
     pre_ok = False  # pre[ps] holds the frozen-mode table of the current modes
+    x0_ok = False  # x0, xd0 hold the mesh state at the start of the step
     if ex_valid[0] == 0:  # otherwise ex[ps] is the last call's end: the same as one call throughout
         excitation(c, s, omega, mesh_stage, mesh, ex, ps)
         if faulty:
@@ -588,7 +589,9 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                         fill_frozen(ex, ps, act, off, mesh, pre)
                     pre_ok = False
                     rhs_frozen(u, v, pre, ps, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0)
-                    mesh_state(u, v, ex, ps, body_offset, planets, mesh_offset, wx, 0, wx, 1)
+                    if not x0_ok:
+                        mesh_state(u, v, ex, ps, body_offset, planets, mesh_offset, wx, 0, wx, 1)
+                    x0_ok = False
                     mesh_accel(w0, ex, ps, body_offset, planets, mesh_offset, xdd0)
                     hs = h
                     for l in range(nm):
@@ -676,6 +679,11 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 ps, pe = pe, ps  # the end's excitation (and frozen-mode table) is the next start's
                 ex_valid[1] = ps
                 pre_ok = True
+                if method == METHOD_LOCATE:  # and the end's mesh state, unless a kick moves the bodies below
+                    for l in range(nm):
+                        x0[l] = x1[l]
+                        xd0[l] = xd1[l]
+                    x0_ok = True
                 if method == METHOD_LOCATE:
                     if splits >= max_splits:  # the cuts ran out: take the modes the step ends in
                         n_cand = 0
@@ -723,6 +731,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                             counters[C_KICKS] += 1
                     if n_cand > 0:
                         pre_ok = False
+                        x0_ok = False
                     for i in range(n_cand):
                         l = cand[i]
                         nmode = cand_mode[i]
@@ -736,6 +745,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             # ----
             if is_event:
                 pre_ok = False
+                x0_ok = False
                 phase[0] = 0.0  # exactly 2 pi k
                 turns[0] += 1
                 c[0] = 1.0
@@ -765,6 +775,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             # resynchronise the rotated cos/sin with the integrated phases (by sample index, so that how a
             # run is split into calls does not change the result); in between, ex[ps] is the last pe
             pre_ok = False
+            x0_ok = False
             for n in range(nst):
                 c[n] = math.cos(phase[n])
                 s[n] = math.sin(phase[n])
