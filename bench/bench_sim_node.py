@@ -5,7 +5,7 @@ wall second), the node's CPU share of one core (from /proc), the share of wall t
 it spends integrating and publishing (its compute_share, so headroom = 1 / share),
 and the end-to-end latency from a sample's due time to its receipt here.
 
-Run: .venv/bin/python bench/bench_sim_node.py [--seconds 10]
+Run: .venv/bin/python bench/bench_sim_node.py [--seconds 10] [--rounds 3]
 Two runs: the dimensionless stream alone (sensor_outputs:=false) and with the
 physical outputs and accelerometers; their compute-share ratio is the sensor's cost.
 """
@@ -102,18 +102,32 @@ def measure(seconds: float, extra: list[str]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--seconds", type=float, default=10.0, help="per run")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="runs of each configuration, alternated, so that drift in the machine's speed "
+                             "hits both alike; the tables show the run with the median compute share")
     args = parser.parse_args()
-    plain = measure(args.seconds, ["-p", "sensor_outputs:=false"])
-    sensor = measure(args.seconds, ["-p", "sensor_outputs:=true"])
-    print(f"# sim_node live at 51.2 kHz, one subscriber to mesh_displacement in another process, {args.seconds:g} s each")
+    key = "node compute share (integrating and publishing)"
+    runs: dict[str, list[dict[str, str]]] = {"plain": [], "sensor": []}
+    for _ in range(args.rounds):
+        runs["plain"].append(measure(args.seconds, ["-p", "sensor_outputs:=false"]))
+        runs["sensor"].append(measure(args.seconds, ["-p", "sensor_outputs:=true"]))
+
+    def median_run(rs):
+        return sorted(rs, key=lambda r: float(r[key]))[len(rs) // 2]
+
+    plain, sensor = median_run(runs["plain"]), median_run(runs["sensor"])
+    print(f"# sim_node live at 51.2 kHz, one subscriber to mesh_displacement in another process, {args.rounds} "
+          f"alternated runs of {args.seconds:g} s per configuration; the median run of each")
     print("| figure | dimensionless stream only | with physical outputs and accelerometers |")
     print("|---|---|---|")
-    for key in plain:
-        print(f"| {key} | {plain[key]} | {sensor[key]} |")
-    a = float(plain["node compute share (integrating and publishing)"])
-    b = float(sensor["node compute share (integrating and publishing)"])
-    print(f"\nphysical outputs cost: {100 * (b / a - 1):.1f} % more compute than the dimensionless stream")
+    for k in plain:
+        print(f"| {k} | {plain[k]} | {sensor[k]} |")
+    shares = {name: [float(r[key]) for r in rs] for name, rs in runs.items()}
+    ratios = [b / a - 1 for a, b in zip(shares["plain"], shares["sensor"])]
+    print(f"\ncompute shares, run by run: dimensionless {shares['plain']}, with physical outputs {shares['sensor']}")
+    print(f"physical outputs cost, pair by pair: {', '.join(f'{100 * r:.1f} %' for r in ratios)}; "
+          f"median {100 * sorted(ratios)[len(ratios) // 2]:.1f} % more compute than the dimensionless stream")
 
 
 if __name__ == "__main__":

@@ -60,6 +60,11 @@ def _pack(rows: np.ndarray, row_label: str) -> Float64MultiArray:
     return msg
 
 
+def pack_table(rows: np.ndarray) -> Float64MultiArray:
+    """A sensor batch already laid out as its rows (column t first), dim[0] 'samples'."""
+    return _pack(rows, SAMPLES_LABEL)
+
+
 def pack_rows(t: np.ndarray, *columns: np.ndarray) -> Float64MultiArray:
     """A sensor batch: column t (s), then the given columns (each (n,) or (n, k)), dim[0] 'samples'."""
     parts = [np.asarray(t, dtype=np.float64)[:, None]]

@@ -310,9 +310,9 @@ class SimNode(Node):
                                 turns=block.turns[:keep])
         out = self._sensor.process(block)
         pubs = self._sensor_pubs
-        pubs["mesh_physical"].publish(messages.pack_rows(out.t, out.force, out.displacement))
+        pubs["mesh_physical"].publish(messages.pack_table(out.physical_rows))  # t, forces, displacements
         # the tachometer angle travels with the accelerometers, as a DAQ records a tacho channel
-        pubs["accelerometer"].publish(messages.pack_rows(out.t, out.acceleration, out.shaft_angle))
+        pubs["accelerometer"].publish(messages.pack_table(out.accelerometer_rows))
         if len(out.pulses):
             pubs["tachometer/pulses"].publish(messages.pack_rows(out.pulses))
 

@@ -89,7 +89,7 @@ class VirtualAccelerometer:
         accelerometer(np.ascontiguousarray(ring_forces), np.ascontiguousarray(carrier_angle), self.planet_angles,
                       self.spec.angle, self.spec.path_width, self._res, self._zi_res, self._aa, self._zi_aa, y)
         if len(y) and math.isfinite(self.spec.snr_db):
-            rms = float(np.sqrt(np.mean(y * y)))
+            rms = math.sqrt(float(np.dot(y, y)) / len(y))
             # running RMS over about a second, so the noise level does not jump from batch to batch
             alpha = min(1.0, len(y) / self.fs)
             self._rms = rms if self._rms is None else (1 - alpha) * self._rms + alpha * rms

@@ -13,18 +13,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..model.train import RING_PLANET
+from ..model.train import RING_PLANET, mesh_per_sun_turn
 from ..solver.stepper import MeshStepper, SampleBlock
 from .accelerometer import AccelerometerSpec, VirtualAccelerometer
 from .indicators import condition_indicators
-from .physical import (
-    PhysicalScales,
-    carrier_angle,
-    displacements_m,
-    input_shaft_angle,
-    mesh_forces,
-    once_per_revolution,
-)
+from .physical import PhysicalScales, once_per_revolution
 
 
 @dataclass
@@ -35,6 +28,9 @@ class SensorOutput:
     acceleration: np.ndarray  # (n, stages) m/s^2
     shaft_angle: np.ndarray  # (n,) rad, wrapped to [0, 2 pi)
     pulses: np.ndarray  # (p,) s, once-per-revolution times of the input shaft
+    #: the published tables the fields above are views of: [t, force, displacement], [t, acceleration, shaft_angle]
+    physical_rows: np.ndarray | None = None
+    accelerometer_rows: np.ndarray | None = None
 
 
 class SensorChain:
@@ -54,31 +50,49 @@ class SensorChain:
         ]
         self.ring_columns = [np.flatnonzero((train.kind == RING_PLANET) & (train.stage == n)) for n in range(stages)]
         self._damping_xi, self._damping = None, None
+        self._ring_teeth = np.asarray(train.params.ring_teeth, dtype=np.int64)
+        self._sun_ratio = mesh_per_sun_turn(train.params.sun_teeth[0], train.params.ring_teeth[0])
         self._last_angle: float | None = None
         self._last_t: float | None = None
         self._window = np.zeros(max(16, int(indicator_window_s * stepper.sample_rate)))  # a ring buffer
         self._window_filled = 0  # samples written so far (the newest ends at _window_filled % size)
 
     def process(self, block: SampleBlock) -> SensorOutput:
+        from .kernels import physical_batch
+
         st = self.stepper
+        tr = st.train
+        n, nc, nst = len(block.tau), tr.num_coordinates, tr.params.num_stages
         t = st.seconds(block.tau)
         if self._damping_xi != st.xi:
             self._damping_xi, self._damping = st.xi, st.train.damping(st.xi)
-        force = mesh_forces(self.scales, block.x, block.xdot, block.phase, st.backlash, self._damping)
-        acc = np.column_stack([
-            a.process(force[:, cols], carrier_angle(st.train, n, block.phase, block.turns))
-            for n, (a, cols) in enumerate(zip(self.accelerometers, self.ring_columns))
-        ]) if len(t) else np.empty((0, len(self.accelerometers)))
-        angle = input_shaft_angle(st.train, block.phase, block.turns)
-        if self._last_angle is not None and len(t):  # a pulse may fall between two blocks
-            pulses = once_per_revolution(np.concatenate([[self._last_t], t]), np.concatenate([[self._last_angle],
-                                                                                             angle]))
+        sc = self.scales
+        # the two published tables are filled in place: [t, forces, displacements] and
+        # [t, accelerations, shaft angle]
+        physical = np.empty((n, 1 + 2 * nc))
+        accel = np.empty((n, 2 + nst))
+        carrier = np.empty((nst, n))
+        wrapped, unwrapped = np.empty(n), np.empty(n)
+        phase = np.ascontiguousarray(block.phase)
+        physical_batch(t, np.ascontiguousarray(block.x), np.ascontiguousarray(block.xdot), phase, np.cos(phase),
+                       np.sin(phase), np.ascontiguousarray(block.turns), sc.stage, sc.k_mean,
+                       sc.k_amp, sc.cos_stiffness_phase, sc.sin_stiffness_phase, sc.is_shaft, float(st.backlash),
+                       self._damping * sc.w_d, sc.b_c, self._ring_teeth, self._sun_ratio, physical, carrier, wrapped,
+                       unwrapped)
+        accel[:, 0] = t
+        accel[:, -1] = wrapped
+        for k, (a, cols) in enumerate(zip(self.accelerometers, self.ring_columns)):
+            accel[:, 1 + k] = a.process(physical[:, 1 + cols], carrier[k])
+        if self._last_angle is not None and n:  # a pulse may fall between two blocks
+            pulses = once_per_revolution(np.concatenate([[self._last_t], t]),
+                                         np.concatenate([[self._last_angle], unwrapped]))
         else:
-            pulses = once_per_revolution(t, angle)
-        if len(t):
-            self._last_angle, self._last_t = float(angle[-1]), float(t[-1])
-            self._remember(acc[:, 0])  # the indicators watch the stage-1 sensor
-        return SensorOutput(t, force, displacements_m(self.scales, block.x), acc, np.mod(angle, 2 * math.pi), pulses)
+            pulses = once_per_revolution(t, unwrapped)
+        if n:
+            self._last_angle, self._last_t = float(unwrapped[-1]), float(t[-1])
+            self._remember(accel[:, 1])  # the indicators watch the stage-1 sensor
+        return SensorOutput(t, physical[:, 1:1 + nc], physical[:, 1 + nc:], accel[:, 1:1 + nst], accel[:, -1], pulses,
+                            physical, accel)
 
     def _remember(self, samples: np.ndarray) -> None:
         size = len(self._window)

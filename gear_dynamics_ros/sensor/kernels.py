@@ -1,4 +1,5 @@
-"""Compiled per-sample loops of the virtual sensor (numba, cached): forces and the accelerometer chain.
+"""Compiled per-sample loops of the virtual sensor (numba, cached): the physical outputs and the accelerometer
+chain.
 
 numpy would need a dozen temporary arrays per batch for the same arithmetic; at
 100 batches per second that overhead was a fifth of the simulation's own cost.
@@ -11,26 +12,6 @@ import math
 import numba as nb
 
 _jit = nb.njit(cache=True, nogil=True)
-
-
-@_jit
-def mesh_forces(x, xdot, cos_phase, sin_phase, stage, k_mean, k_amp, cos_k, sin_k, is_shaft, backlash, c_w,
-                b_c, out):
-    """f = b_c (k(t) g(x) + c w_d x') per sample and coordinate; shafts without clearance."""
-    for i in range(x.shape[0]):
-        for l in range(x.shape[1]):
-            n = stage[l]
-            k = k_mean[l] + k_amp[l] * (cos_phase[i, n] * cos_k[l] - sin_phase[i, n] * sin_k[l])
-            xl = x[i, l]
-            if is_shaft[l]:
-                g = xl
-            elif xl > backlash:
-                g = xl - backlash
-            elif xl < -backlash:
-                g = xl + backlash
-            else:
-                g = 0.0
-            out[i, l] = b_c * (k * g + c_w[l] * xdot[i, l])
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -59,3 +40,43 @@ def accelerometer(ring_forces, carrier, planet_angles, sensor_angle, width, sos_
             if abs(d) < half:
                 f += 0.5 * (1.0 + math.cos(two_pi * d / width)) * ring_forces[i, p]
         out[i] = _sosfilt_sample(sos_aa, zi_aa, _sosfilt_sample(sos_res, zi_res, f))
+
+
+@_jit
+def physical_batch(t, x, xdot, phase, cos_phase, sin_phase, turns, stage, k_mean, k_amp, cos_k, sin_k, is_shaft,
+                   backlash, c_w, b_c, ring_teeth, sun_ratio, table, carrier, shaft_angle, unwrapped):
+    """One batch of the physical outputs, written where they are published from:
+
+    table[i] = [t, forces (N), displacements (m)] (the mesh_physical rows), carrier[n, i] the carrier
+    angle of stage n (rad in [0, 2 pi), whole mesh cycles reduced modulo Z_r first, so the angle keeps
+    full precision however long the run), shaft_angle[i] the input shaft angle wrapped to [0, 2 pi) and
+    unwrapped[i] the same unwrapped (rad, for the tachometer pulses). cos_phase, sin_phase: of phase (numpy
+    computes them faster, vectorised).
+    """
+    two_pi = 2.0 * math.pi
+    nc = x.shape[1]
+    nst = carrier.shape[0]
+    for i in range(x.shape[0]):
+        table[i, 0] = t[i]
+        a = (two_pi * turns[i, 0] + phase[i, 0]) / sun_ratio
+        unwrapped[i] = a
+        w = a - two_pi * math.floor(a / two_pi)
+        shaft_angle[i] = w if w < two_pi else 0.0
+        for n in range(nst):
+            z = ring_teeth[n]
+            cycles = turns[i, n] % z
+            carrier[n, i] = (two_pi * cycles + phase[i, n]) / z
+        for l in range(nc):
+            n = stage[l]
+            k = k_mean[l] + k_amp[l] * (cos_phase[i, n] * cos_k[l] - sin_phase[i, n] * sin_k[l])
+            xl = x[i, l]
+            if is_shaft[l]:
+                g = xl
+            elif xl > backlash:
+                g = xl - backlash
+            elif xl < -backlash:
+                g = xl + backlash
+            else:
+                g = 0.0
+            table[i, 1 + l] = b_c * (k * g + c_w[l] * xdot[i, l])
+            table[i, 1 + nc + l] = b_c * xl

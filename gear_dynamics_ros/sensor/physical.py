@@ -40,24 +40,6 @@ def backlash_function(x: np.ndarray, b: float) -> np.ndarray:
     return x - np.clip(x, -b, b)
 
 
-def mesh_forces(scales: PhysicalScales, x: np.ndarray, xdot: np.ndarray, phase: np.ndarray, backlash: float,
-                damping: np.ndarray) -> np.ndarray:
-    """Dynamic force of every coordinate (N), samples x coordinates.
-
-    f = k(t) b_c g(xbar) + c w_d b_c xbar' on meshes (k(t) from the mesh phase),
-    K b_c xbar + c w_d b_c xbar' on shafts. ``damping``: c per coordinate, N s/m.
-    """
-    from . import kernels
-
-    out = np.empty_like(x)
-    # cos(phi_n + phi_k) from the stages' cos and sin: two transcendental calls per stage and sample
-    kernels.mesh_forces(np.ascontiguousarray(x), np.ascontiguousarray(xdot), np.cos(phase), np.sin(phase),
-                        scales.stage, scales.k_mean, scales.k_amp, scales.cos_stiffness_phase,
-                        scales.sin_stiffness_phase, scales.is_shaft, float(backlash),
-                        np.asarray(damping, dtype=float) * scales.w_d, scales.b_c, out)
-    return out
-
-
 def displacements_m(scales: PhysicalScales, x: np.ndarray) -> np.ndarray:
     """Mesh displacements in metres."""
     return x * scales.b_c
