@@ -56,7 +56,9 @@ def _pack(rows: np.ndarray, row_label: str) -> Float64MultiArray:
         MultiArrayDimension(label=CHANNELS_LABEL, size=c, stride=c),
     ]
     msg.layout.data_offset = 0
-    msg.data = array("d", rows.tobytes())  # far faster than assigning the numpy array
+    data = array("d")
+    data.frombytes(memoryview(rows).cast("B"))  # one copy; far faster than assigning the numpy array
+    msg.data = data
     return msg
 
 

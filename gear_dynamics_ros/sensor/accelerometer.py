@@ -81,17 +81,22 @@ class VirtualAccelerometer:
     def process(self, ring_forces: np.ndarray, carrier_angle: np.ndarray) -> np.ndarray:
         """Acceleration samples (m/s^2) for a batch; filter and noise state carry to the next batch.
 
-        The same arithmetic as force_at_sensor followed by scipy.signal.sosfilt, compiled.
+        ring_forces: (n, planets) N. The same arithmetic as force_at_sensor followed by
+        scipy.signal.sosfilt, compiled.
         """
+        return self.process_columns(np.ascontiguousarray(ring_forces), np.arange(self.planets), carrier_angle)
+
+    def process_columns(self, forces: np.ndarray, columns: np.ndarray, carrier_angle: np.ndarray) -> np.ndarray:
+        """As process, with planet p's ring-mesh force in forces[:, columns[p]] (no copy of the table)."""
         from .kernels import accelerometer
 
         y = np.empty(len(carrier_angle))
-        accelerometer(np.ascontiguousarray(ring_forces), np.ascontiguousarray(carrier_angle), self.planet_angles,
-                      self.spec.angle, self.spec.path_width, self._res, self._zi_res, self._aa, self._zi_aa, y)
+        accelerometer(forces, columns, np.ascontiguousarray(carrier_angle), self.planet_angles, self.spec.angle,
+                      self.spec.path_width, self._res, self._zi_res, self._aa, self._zi_aa, y)
         if len(y) and math.isfinite(self.spec.snr_db):
             rms = math.sqrt(float(np.dot(y, y)) / len(y))
             # running RMS over about a second, so the noise level does not jump from batch to batch
             alpha = min(1.0, len(y) / self.fs)
             self._rms = rms if self._rms is None else (1 - alpha) * self._rms + alpha * rms
-            y = y + self._rng.standard_normal(len(y)) * self._rms / 10.0 ** (self.spec.snr_db / 20.0)
+            y += self._rng.standard_normal(len(y)) * (self._rms / 10.0 ** (self.spec.snr_db / 20.0))
         return y

@@ -17,7 +17,7 @@ from ..model.train import RING_PLANET, mesh_per_sun_turn
 from ..solver.stepper import MeshStepper, SampleBlock
 from .accelerometer import AccelerometerSpec, VirtualAccelerometer
 from .indicators import condition_indicators
-from .physical import PhysicalScales, once_per_revolution
+from .physical import PhysicalScales
 
 
 @dataclass
@@ -49,7 +49,8 @@ class SensorChain:
             for n in range(stages)
         ]
         self.ring_columns = [np.flatnonzero((train.kind == RING_PLANET) & (train.stage == n)) for n in range(stages)]
-        self._damping_xi, self._damping = None, None
+        self._ring_table_columns = [1 + cols for cols in self.ring_columns]  # in the mesh_physical rows
+        self._damping_xi, self._c_w = None, None
         self._ring_teeth = np.asarray(train.params.ring_teeth, dtype=np.int64)
         self._sun_ratio = mesh_per_sun_turn(train.params.sun_teeth[0], train.params.ring_teeth[0])
         self._last_angle: float | None = None
@@ -64,30 +65,27 @@ class SensorChain:
         tr = st.train
         n, nc, nst = len(block.tau), tr.num_coordinates, tr.params.num_stages
         t = st.seconds(block.tau)
-        if self._damping_xi != st.xi:
-            self._damping_xi, self._damping = st.xi, st.train.damping(st.xi)
         sc = self.scales
+        if self._damping_xi != st.xi:
+            self._damping_xi, self._c_w = st.xi, st.train.damping(st.xi) * sc.w_d
         # the two published tables are filled in place: [t, forces, displacements] and
         # [t, accelerations, shaft angle]
         physical = np.empty((n, 1 + 2 * nc))
         accel = np.empty((n, 2 + nst))
         carrier = np.empty((nst, n))
-        wrapped, unwrapped = np.empty(n), np.empty(n)
+        wrapped, unwrapped, pulses = np.empty(n), np.empty(n), np.empty(n)
+        last_t, last_angle = (math.nan, 0.0) if self._last_t is None else (self._last_t, self._last_angle)
         phase = np.ascontiguousarray(block.phase)
-        physical_batch(t, np.ascontiguousarray(block.x), np.ascontiguousarray(block.xdot), phase, np.cos(phase),
-                       np.sin(phase), np.ascontiguousarray(block.turns), sc.stage, sc.k_mean,
-                       sc.k_amp, sc.cos_stiffness_phase, sc.sin_stiffness_phase, sc.is_shaft, float(st.backlash),
-                       self._damping * sc.w_d, sc.b_c, self._ring_teeth, self._sun_ratio, physical, carrier, wrapped,
-                       unwrapped)
+        n_pulses = physical_batch(
+            t, np.ascontiguousarray(block.x), np.ascontiguousarray(block.xdot), phase, np.cos(phase), np.sin(phase),
+            np.ascontiguousarray(block.turns), sc.stage, sc.k_mean, sc.k_amp, sc.cos_stiffness_phase,
+            sc.sin_stiffness_phase, sc.is_shaft, float(st.backlash), self._c_w, sc.b_c, self._ring_teeth,
+            self._sun_ratio, physical, carrier, wrapped, unwrapped, last_t, last_angle, pulses)
         accel[:, 0] = t
         accel[:, -1] = wrapped
-        for k, (a, cols) in enumerate(zip(self.accelerometers, self.ring_columns)):
-            accel[:, 1 + k] = a.process(physical[:, 1 + cols], carrier[k])
-        if self._last_angle is not None and n:  # a pulse may fall between two blocks
-            pulses = once_per_revolution(np.concatenate([[self._last_t], t]),
-                                         np.concatenate([[self._last_angle], unwrapped]))
-        else:
-            pulses = once_per_revolution(t, unwrapped)
+        for k, (a, cols) in enumerate(zip(self.accelerometers, self._ring_table_columns)):
+            accel[:, 1 + k] = a.process_columns(physical, cols, carrier[k])
+        pulses = pulses[:n_pulses]
         if n:
             self._last_angle, self._last_t = float(unwrapped[-1]), float(t[-1])
             self._remember(accel[:, 1])  # the indicators watch the stage-1 sensor

@@ -148,10 +148,12 @@ def test_indicator_window_keeps_the_latest_samples_in_order():
         assert np.array_equal(chain._recent(), np.asarray(seen[-size:]))
 
 
-def test_compiled_angles_match_the_numpy_formulation():
-    from gear_dynamics_ros.sensor.physical import input_shaft_angle
+def test_compiled_angles_and_pulses_match_the_numpy_formulation():
+    from gear_dynamics_ros.sensor.physical import input_shaft_angle, once_per_revolution
 
     st, block, out, _ = run(seconds=0.05)
-    angle = np.mod(input_shaft_angle(st.train, block.phase, block.turns), 2 * math.pi)
-    assert np.allclose(out.shaft_angle, angle, rtol=0, atol=1e-9)
+    unwrapped = input_shaft_angle(st.train, block.phase, block.turns)
+    assert np.allclose(out.shaft_angle, np.mod(unwrapped, 2 * math.pi), rtol=0, atol=1e-9)
+    expected = once_per_revolution(out.t, unwrapped)
+    assert len(expected) >= 2 and np.allclose(out.pulses, expected, rtol=0, atol=1e-12)
     assert np.array_equal(out.physical_rows[:, 0], out.t) and np.array_equal(out.accelerometer_rows[:, 0], out.t)
