@@ -57,7 +57,8 @@ def _pack(rows: np.ndarray, row_label: str) -> Float64MultiArray:
     ]
     msg.layout.data_offset = 0
     data = array("d")
-    data.frombytes(memoryview(rows).cast("B"))  # one copy; far faster than assigning the numpy array
+    if rows.size:  # (a memoryview of an empty array cannot be cast)
+        data.frombytes(memoryview(rows).cast("B"))  # one copy; far faster than assigning the numpy array
     msg.data = data
     return msg
 

@@ -1,0 +1,61 @@
+"""What the physical outputs and accelerometers cost sim_node, measured in one process.
+
+Two real sim_node instances (sensor_outputs false and true) in this process, each
+advancing and publishing one 512-sample batch per call of its timer callback
+(realtime off, so the wall clock does not gate it; no subscribers). The two are
+timed alternately, several rounds, so that changes in the shared machine's speed hit
+both alike; the node-level figures over DDS are bench/bench_sim_node.py's.
+
+Run: .venv/bin/python bench/bench_sensor_cost.py [--batches 200] [--rounds 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import time
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--batches", type=int, default=200, help="batches per timing")
+    parser.add_argument("--rounds", type=int, default=5)
+    args = parser.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from gear_dynamics_ros.nodes.sim_node import SimNode
+
+    nodes, contexts = {}, []
+    for flag in (False, True):
+        context = Context()
+        rclpy.init(context=context, domain_id=random.randint(1, 200))
+        node = SimNode(context=context, parameter_overrides=[Parameter("sensor_outputs", value=flag)])
+        node._realtime = False  # one nominal batch per call
+        for _ in range(30):  # warm caches and kernels
+            node._on_batch()
+        nodes[flag], contexts = node, contexts + [context]
+    times: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(args.rounds):
+        for flag, node in nodes.items():
+            start = time.perf_counter()
+            for _ in range(args.batches):
+                node._on_batch()
+            times[flag].append((time.perf_counter() - start) / args.batches * 1e3)
+    extra = sorted(b / a - 1 for a, b in zip(times[False], times[True]))
+    print("# sim_node timer callback (advance + publish one 512-sample batch), one process, "
+          f"{args.rounds} alternated rounds of {args.batches} batches")
+    print("ms per batch, dimensionless stream:", ", ".join(f"{v:.3f}" for v in times[False]))
+    print("ms per batch, with physical outputs:", ", ".join(f"{v:.3f}" for v in times[True]))
+    print("physical outputs cost, round by round (sorted):", ", ".join(f"{100 * x:.1f} %" for x in extra),
+          f"; median {100 * extra[len(extra) // 2]:.1f} %")
+    for node, context in zip(nodes.values(), contexts):
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+if __name__ == "__main__":
+    main()
