@@ -1,0 +1,35 @@
+"""The README's first command: `gear-dynamics live` runs both nodes, records, and summarises the file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from .conftest import ROOT
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_live_records_a_gapless_run_and_summarises_it(ros_env, tmp_path):
+    from mcap.reader import make_reader
+
+    record = tmp_path / "rec"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gear_dynamics_ros.cli", "live", "--seconds", "2", "--record-dir", str(record), "--json"],
+        env=ros_env["env"], cwd=ROOT, capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+    summary = json.loads(proc.stdout[proc.stdout.index("{"):])
+    assert summary["exit_codes"] == {"sim_node": 0, "analysis_node": 0}
+    (rec,) = summary["recordings"]
+    assert rec["sample_gaps"] == 0 and rec["samples"] > 51200
+    assert {"/mesh_displacement", "/poincare", "/mesh_physical", "/accelerometer", "/diagnostics", "/spectrum",
+            "/motion"} <= set(rec["messages"])
+    assert rec["motion"]["label"] == "period-1"  # the paper case at xi 0.1 from the initial state
+    assert abs(rec["spectrum_peak_hz"] - 5712.5) < 10  # the stage-1 mesh frequency at omega_m 1.06
+    with open(rec["file"], "rb") as f:  # finalised: summary and statistics agree with the summary printed
+        stats = make_reader(f).get_summary().statistics
+    assert stats.message_count == sum(rec["messages"].values())
