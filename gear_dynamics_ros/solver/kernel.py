@@ -185,6 +185,16 @@ def fill_frozen(ex, point, act, off, mesh, pre):
 
 
 @_inline
+def _fill_frozen_mesh(ex, point, l, act, off, mesh, pre):
+    """fill_frozen for mesh l alone (after its mode switched)."""
+    k = act[l] * ex[point, KAP, l]
+    z = mesh[l, ZETA]
+    pre[point, PK, l] = k
+    pre[point, PZ, l] = z
+    pre[point, PC, l] = k * (ex[point, E, l] + off[l]) + z * ex[point, ED, l]
+
+
+@_inline
 def rhs_frozen(u, v, pre, point, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row):
     """rhs with frozen contact modes from the table of fill_frozen (fewer loads per mesh)."""
     nst = body_offset.shape[0]
@@ -730,7 +740,6 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                                          cand_sig[i], kick_dir, kick_damp, u, v)
                             counters[C_KICKS] += 1
                     if n_cand > 0:
-                        pre_ok = False
                         x0_ok = False
                     for i in range(n_cand):
                         l = cand[i]
@@ -738,6 +747,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                         mode[l] = nmode
                         act[l] = 1.0 if nmode != 0 else 0.0
                         off[l] = nmode * b
+                        _fill_frozen_mesh(ex, ps, l, act, off, mesh, pre)  # the rest of pre[ps] still holds
                 if hs == h:
                     break
                 st[0] += hs
