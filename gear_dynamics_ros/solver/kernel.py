@@ -534,8 +534,10 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     ``turns`` counts the whole mesh cycles of each stage; each sample reports
     the stage phases and turns.
     Each sample interval is crossed in sub_steps nominal steps; a step is cut at
-    a Poincare event and at every located contact change. (One function, not
-    several: numba calls with dozens of array arguments cost reference counting.)
+    a Poincare event, at a contact change predicted early in it, and at one
+    located after the fact; a change within ``window`` of a step's end is
+    switched there with the correcting kick. (One function, not several: numba
+    calls with dozens of array arguments cost reference counting.)
     """
     nst = phase.shape[0]
     nm = mesh.shape[0]
