@@ -1,7 +1,9 @@
 """Physical outputs of the model: mesh forces (N) and displacements (m), the input shaft's angle.
 
 The stepper's samples are dimensionless (MODEL.md section 5); this module turns
-them into what instruments measure. No ROS here.
+them into what instruments measure. No ROS here. The sensor chain computes them in
+one compiled pass (kernels.physical_batch); the numpy functions here are the plain
+formulation the tests check that pass against.
 """
 
 from __future__ import annotations
@@ -38,11 +40,6 @@ class PhysicalScales:
 def backlash_function(x: np.ndarray, b: float) -> np.ndarray:
     """g(x) of MODEL.md Eq. 7, vectorised: x - clip(x, -b, b) is x - b above b, 0 inside, x + b below -b."""
     return x - np.clip(x, -b, b)
-
-
-def displacements_m(scales: PhysicalScales, x: np.ndarray) -> np.ndarray:
-    """Mesh displacements in metres."""
-    return x * scales.b_c
 
 
 def carrier_angle(train: GearTrain, stage: int, phase: np.ndarray, turns: np.ndarray) -> np.ndarray:

@@ -130,8 +130,9 @@ def backlash_g(x, b):
 
 
 @_inline
-def rhs(u, v, ex, point, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row):
-    """Accelerations d2ubar/dtau2 into acc[row] (the rigid mode is already out of acc0)."""
+def rhs(u, v, ex, point, mesh, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row):
+    """Accelerations d2ubar/dtau2 into acc[row] with g(x) evaluated, as plain RK4 does (the rigid mode is
+    already out of acc0). The located scheme uses rhs_frozen."""
     nst = body_offset.shape[0]
     for n in range(nst):
         sb = body_offset[n]
@@ -150,12 +151,8 @@ def rhs(u, v, ex, point, act, off, mesh, locate, b, minv, acc0, body_offset, pla
             ws = vs - vp - vc - ex[point, ED, ls]
             xr = up - uc - ex[point, E, lr]
             wr = vp - vc - ex[point, ED, lr]
-            if locate:
-                fs = act[ls] * ex[point, KAP, ls] * (xs - off[ls]) + mesh[ls, ZETA] * ws
-                fr = act[lr] * ex[point, KAP, lr] * (xr - off[lr]) + mesh[lr, ZETA] * wr
-            else:
-                fs = ex[point, KAP, ls] * backlash_g(xs, b) + mesh[ls, ZETA] * ws
-                fr = ex[point, KAP, lr] * backlash_g(xr, b) + mesh[lr, ZETA] * wr
+            fs = ex[point, KAP, ls] * backlash_g(xs, b) + mesh[ls, ZETA] * ws
+            fr = ex[point, KAP, lr] * backlash_g(xr, b) + mesh[lr, ZETA] * wr
             fsum_s += fs
             fsum_c += fs + fr
             acc[row, p] = acc0[p] + minv[p] * (fs - fr)
@@ -177,16 +174,12 @@ PK, PZ, PC = 0, 1, 2
 def fill_frozen(ex, point, act, off, mesh, pre):
     """pre[point] for the frozen contact modes: K = act kappa, Z = zeta, C = K (ebar + off) + Z debar."""
     for l in range(pre.shape[2]):
-        k = act[l] * ex[point, KAP, l]
-        z = mesh[l, ZETA]
-        pre[point, PK, l] = k
-        pre[point, PZ, l] = z
-        pre[point, PC, l] = k * (ex[point, E, l] + off[l]) + z * ex[point, ED, l]
+        _fill_frozen_mesh(ex, point, l, act, off, mesh, pre)
 
 
 @_inline
 def _fill_frozen_mesh(ex, point, l, act, off, mesh, pre):
-    """fill_frozen for mesh l alone (after its mode switched)."""
+    """fill_frozen for mesh l alone (also after its mode switched)."""
     k = act[l] * ex[point, KAP, l]
     z = mesh[l, ZETA]
     pre[point, PK, l] = k
@@ -255,16 +248,16 @@ def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, rx, xd, rx
 
 
 @_inline
-def _rhs_any(u, v, ex, point, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row,
+def _rhs_any(u, v, ex, point, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row,
              pre):
     if locate:
         rhs_frozen(u, v, pre, point, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row)
     else:
-        rhs(u, v, ex, point, act, off, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row)
+        rhs(u, v, ex, point, mesh, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row)
 
 
 @_inline
-def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, pre,
+def rk4(h, u, v, ex, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, pre,
         have_k1, wu, wv1, wv2, wv3, ps, pe):
     """One RK4 step; ex must hold rows ps (start), MID, pe (end). Result in w[8] (u), w[9] (v).
 
@@ -277,19 +270,19 @@ def rk4(h, u, v, ex, act, off, mesh, locate, b, minv, acc0, body_offset, planets
     n = u.shape[0]
     hh = 0.5 * h
     if not have_k1:
-        _rhs_any(u, v, ex, ps, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0, pre)
+        _rhs_any(u, v, ex, ps, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 0, pre)
     for j in range(n):
         w[4, j] = u[j] + hh * v[j]
         w[6, j] = v[j] + hh * w[0, j]
-    _rhs_any(wu, wv1, ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 1, pre)
+    _rhs_any(wu, wv1, ex, MID, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 1, pre)
     for j in range(n):
         w[4, j] = u[j] + hh * w[6, j]
         w[7, j] = v[j] + hh * w[1, j]
-    _rhs_any(wu, wv2, ex, MID, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 2, pre)
+    _rhs_any(wu, wv2, ex, MID, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 2, pre)
     for j in range(n):
         w[4, j] = u[j] + h * w[7, j]
         w[5, j] = v[j] + h * w[2, j]
-    _rhs_any(wu, wv3, ex, pe, act, off, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 3, pre)
+    _rhs_any(wu, wv3, ex, pe, mesh, locate, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w, 3, pre)
     h6 = h / 6.0
     for j in range(n):
         w[8, j] = u[j] + h6 * (v[j] + 2.0 * w[6, j] + 2.0 * w[7, j] + w[5, j])
@@ -592,7 +585,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                     hs = h
                     _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault,
                              faulty, pe)
-                    rk4(h, u, v, ex, act, off, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
+                    rk4(h, u, v, ex, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
                         pre, False, w4, w6, w7, w5, ps, pe)
                     counters[C_TRIALS] += 1
                 else:
@@ -619,7 +612,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                                  fault, faulty, pe)
                         fill_frozen(ex, MID, act, off, mesh, pre)
                         fill_frozen(ex, pe, act, off, mesh, pre)
-                        rk4(hs, u, v, ex, act, off, mesh, True, b, minv, acc0, body_offset, planets, mesh_offset,
+                        rk4(hs, u, v, ex, mesh, True, b, minv, acc0, body_offset, planets, mesh_offset,
                             shaft, w, pre, True, w4, w6, w7, w5, ps, pe)
                         counters[C_TRIALS] += 1
                         mesh_state(w8, w9, ex, pe, body_offset, planets, mesh_offset, wx, 2, wx, 3)

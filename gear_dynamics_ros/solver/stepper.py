@@ -301,22 +301,24 @@ class MeshStepper:
     def _fill_kick_tables(self) -> None:
         """Per mesh: the body accelerations a unit mesh force causes (g), and A_vv g, their rate of change
         through the damping. The kernel's switching kick (kernel._switch_kick) is built from them; both are
-        taken from the kernel's own right-hand side, so they follow its conventions by construction."""
+        taken from the kernel's own frozen-mode right-hand side, so they follow its conventions by construction."""
         nm, nbod = self._num_meshes, self.train.num_bodies
         ex = np.zeros((3, 5, nm))
         ex[:, kernel.KAP, :] = 1.0
+        pre = np.zeros((3, 3, nm))
         zero = np.zeros(nbod)
         acc = np.zeros((1, nbod))
         self._kick_dir = np.zeros((nm, nbod))
         self._kick_damp = np.zeros((nm, nbod))
+        frame = (self._minv, zero, self._body_offset, self._planets, self._mesh_offset, self._shaft, acc, 0)
         for l in range(nm):
             act, off = np.zeros(nm), np.zeros(nm)
             act[l], off[l] = 1.0, -1.0  # force kappa (x - off) = 1 at x = 0
-            kernel.rhs(zero, zero, ex, 0, act, off, self._mesh, True, 0.0, self._minv, zero, self._body_offset,
-                       self._planets, self._mesh_offset, self._shaft, acc, 0)
+            kernel.fill_frozen(ex, 0, act, off, self._mesh, pre)
+            kernel.rhs_frozen(zero, zero, pre, 0, *frame)
             self._kick_dir[l] = acc[0]
-            kernel.rhs(zero, self._kick_dir[l], ex, 0, np.zeros(nm), off, self._mesh, True, 0.0, self._minv, zero,
-                       self._body_offset, self._planets, self._mesh_offset, self._shaft, acc, 0)
+            kernel.fill_frozen(ex, 0, np.zeros(nm), off, self._mesh, pre)  # damping forces only
+            kernel.rhs_frozen(zero, self._kick_dir[l], pre, 0, *frame)
             self._kick_damp[l] = acc[0]
 
     def _apply_omega(self) -> None:
