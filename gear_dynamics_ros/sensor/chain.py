@@ -48,8 +48,9 @@ class SensorChain:
                                  train.params.planets[n], stepper.sample_rate)
             for n in range(stages)
         ]
-        self.ring_columns = [np.flatnonzero((train.kind == RING_PLANET) & (train.stage == n)) for n in range(stages)]
-        self._ring_table_columns = [1 + cols for cols in self.ring_columns]  # in the mesh_physical rows
+        # each stage's ring-planet force columns in the mesh_physical rows (column 0 is t)
+        self._ring_columns = [1 + np.flatnonzero((train.kind == RING_PLANET) & (train.stage == n))
+                              for n in range(stages)]
         self._damping_xi, self._c_w = None, None
         self._ring_teeth = np.asarray(train.params.ring_teeth, dtype=np.int64)
         self._sun_ratio = mesh_per_sun_turn(train.params.sun_teeth[0], train.params.ring_teeth[0])
@@ -83,7 +84,7 @@ class SensorChain:
             self._sun_ratio, physical, carrier, wrapped, unwrapped, last_t, last_angle, pulses)
         accel[:, 0] = t
         accel[:, -1] = wrapped
-        for k, (a, cols) in enumerate(zip(self.accelerometers, self._ring_table_columns)):
+        for k, (a, cols) in enumerate(zip(self.accelerometers, self._ring_columns)):
             accel[:, 1 + k] = a.process_columns(physical, cols, carrier[k])
         pulses = pulses[:n_pulses]
         if n:
