@@ -24,8 +24,10 @@ dx/dt [m/s] = dxbar/dtau * nominal_clearance_m * w_d_rad_s.
 from __future__ import annotations
 
 import json
+import struct
 from array import array
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -61,6 +63,52 @@ def _pack(rows: np.ndarray, row_label: str) -> Float64MultiArray:
         data.frombytes(memoryview(rows).cast("B"))  # one copy; far faster than assigning the numpy array
     msg.data = data
     return msg
+
+
+@lru_cache(maxsize=64)
+def _cdr_prefix(n: int, c: int, row_label: str) -> bytes:
+    """Everything of a serialized (CDR, little endian) _pack(rows) message before the doubles."""
+    out = bytearray(b"\x00\x01\x00\x00")  # encapsulation: CDR_LE; alignment counts from after it
+
+    def u32(value: int) -> None:
+        out.extend(b"\x00" * (-(len(out) - 4) % 4))
+        out.extend(struct.pack("<I", value))
+
+    def string(text: str) -> None:
+        data = text.encode() + b"\x00"
+        u32(len(data))
+        out.extend(data)
+
+    u32(2)  # layout.dim: two MultiArrayDimension
+    string(row_label)
+    u32(n)
+    u32(n * c)
+    string(CHANNELS_LABEL)
+    u32(c)
+    u32(c)
+    u32(0)  # layout.data_offset
+    u32(n * c)  # data: its length, then the doubles, 8-aligned
+    out.extend(b"\x00" * (-(len(out) - 4) % 8))
+    return bytes(out)
+
+
+def serialize_table(rows: np.ndarray, row_label: str = SAMPLES_LABEL) -> bytes:
+    """The serialized Float64MultiArray of _pack(rows, row_label), built directly: the same message for any
+    subscriber, at half the cost of building the message object and publishing that (one copy of the doubles).
+    Publisher.publish takes these bytes as they are."""
+    rows = np.ascontiguousarray(rows, dtype="<f8")
+    n, c = rows.shape
+    return b"".join((_cdr_prefix(n, c, row_label), rows.data if rows.size else b""))
+
+
+def serialize_samples(t: np.ndarray, x: np.ndarray, xdot: np.ndarray) -> bytes:
+    """pack_samples, serialized (serialize_table)."""
+    return serialize_table(np.column_stack((t, x, xdot)), SAMPLES_LABEL)
+
+
+def serialize_poincare(t: np.ndarray, tau: np.ndarray, x: np.ndarray, xdot: np.ndarray) -> bytes:
+    """pack_poincare, serialized (serialize_table)."""
+    return serialize_table(np.column_stack((t, tau, x, xdot)), EVENTS_LABEL)
 
 
 def pack_table(rows: np.ndarray) -> Float64MultiArray:

@@ -277,10 +277,10 @@ class SimNode(Node):
         keep = len(block) if ok_x.all() else int(np.argmin(ok_x))
         if keep:
             t = st.seconds(block.tau[:keep])
-            self._samples_pub.publish(messages.pack_samples(t, block.x[:keep], block.xdot[:keep]))
+            self._samples_pub.publish(messages.serialize_samples(t, block.x[:keep], block.xdot[:keep]))
             ev = np.isfinite(block.poincare_x).all(axis=1) & (block.poincare_tau <= block.tau[keep - 1])
             if ev.any():
-                self._poincare_pub.publish(messages.pack_poincare(
+                self._poincare_pub.publish(messages.serialize_poincare(
                     st.seconds(block.poincare_tau[ev]), block.poincare_tau[ev],
                     block.poincare_x[ev], block.poincare_xdot[ev],
                 ))
@@ -310,9 +310,9 @@ class SimNode(Node):
                                 turns=block.turns[:keep])
         out = self._sensor.process(block)
         pubs = self._sensor_pubs
-        pubs["mesh_physical"].publish(messages.pack_table(out.physical_rows))  # t, forces, displacements
+        pubs["mesh_physical"].publish(messages.serialize_table(out.physical_rows))  # t, forces, displacements
         # the tachometer angle travels with the accelerometers, as a DAQ records a tacho channel
-        pubs["accelerometer"].publish(messages.pack_table(out.accelerometer_rows))
+        pubs["accelerometer"].publish(messages.serialize_table(out.accelerometer_rows))
         if len(out.pulses):
             pubs["tachometer/pulses"].publish(messages.pack_rows(out.pulses))
 

@@ -70,7 +70,11 @@ class VirtualAccelerometer:
         self._zi_res = np.zeros((self._res.shape[0], 2))
         self._zi_aa = np.zeros((self._aa.shape[0], 2))
         self._rng = np.random.default_rng(spec.seed)
-        self._rms = None
+        #: running RMS of the noiseless signal (nan until the first batch); an array so that a SensorChain
+        #: can hold the states of all its sensors side by side (these are then views into its arrays)
+        self._rms = np.full(1, np.nan)
+        #: noise amplitude per unit RMS (0: no noise)
+        self.noise_gain = 0.0 if math.isinf(spec.snr_db) else 10.0 ** (-spec.snr_db / 20.0)
         self.planet_angles = 2.0 * math.pi * np.arange(planets) / planets
 
     def force_at_sensor(self, ring_forces: np.ndarray, carrier_angle: np.ndarray) -> np.ndarray:
@@ -86,17 +90,24 @@ class VirtualAccelerometer:
         """
         return self.process_columns(np.ascontiguousarray(ring_forces), np.arange(self.planets), carrier_angle)
 
+    def draw_noise(self, out: np.ndarray) -> None:
+        """Standard normal samples for a batch into out (nothing drawn without noise)."""
+        if self.noise_gain > 0.0:
+            self._rng.standard_normal(out=out)
+
     def process_columns(self, forces: np.ndarray, columns: np.ndarray, carrier_angle: np.ndarray) -> np.ndarray:
         """As process, with planet p's ring-mesh force in forces[:, columns[p]] (no copy of the table)."""
-        from .kernels import accelerometer
+        from .kernels import accelerometers, planet_offsets
 
-        y = np.empty(len(carrier_angle))
-        accelerometer(forces, columns, np.ascontiguousarray(carrier_angle), self.planet_angles, self.spec.angle,
-                      self.spec.path_width, self._res, self._zi_res, self._aa, self._zi_aa, y)
-        if len(y) and math.isfinite(self.spec.snr_db):
-            rms = math.sqrt(float(np.dot(y, y)) / len(y))
-            # running RMS over about a second, so the noise level does not jump from batch to batch
-            alpha = min(1.0, len(y) / self.fs)
-            self._rms = rms if self._rms is None else (1 - alpha) * self._rms + alpha * rms
-            y += self._rng.standard_normal(len(y)) * (self._rms / 10.0 ** (self.spec.snr_db / 20.0))
-        return y
+        n = len(carrier_angle)
+        out = np.empty((n, 1))
+        noise = np.empty((1, n))
+        self.draw_noise(noise[0])
+        # the running RMS moves by n / fs per batch: about a second's memory, so the noise level does not
+        # jump from batch to batch
+        accelerometers(forces, np.asarray(columns, dtype=np.int64)[None, :],
+                       np.ascontiguousarray(carrier_angle, dtype=np.float64)[None, :],
+                       planet_offsets(self.planet_angles, self.spec.angle)[None, :], np.array([self.spec.path_width]),
+                       self._res[None], self._zi_res[None], self._aa[None], self._zi_aa[None], noise,
+                       np.array([self.noise_gain]), self._rms, min(1.0, n / self.fs), out, 0)
+        return out[:, 0]

@@ -17,6 +17,7 @@ from ..model.train import RING_PLANET, mesh_per_sun_turn
 from ..solver.stepper import MeshStepper, SampleBlock
 from .accelerometer import AccelerometerSpec, VirtualAccelerometer
 from .indicators import condition_indicators
+from .kernels import planet_offsets
 from .physical import PhysicalScales
 
 
@@ -48,9 +49,26 @@ class SensorChain:
                                  train.params.planets[n], stepper.sample_rate)
             for n in range(stages)
         ]
-        # each stage's ring-planet force columns in the mesh_physical rows (column 0 is t)
-        self._ring_columns = [1 + np.flatnonzero((train.kind == RING_PLANET) & (train.stage == n))
-                              for n in range(stages)]
+        # the sensors side by side for the compiled pass: each stage's ring-planet force columns in the
+        # mesh_physical rows (column 0 is t; -1 pads a stage with fewer planets), planet angles, filters; the
+        # filter and RMS states are shared with the VirtualAccelerometer objects (theirs become views)
+        acc = self.accelerometers
+        width = max(a.planets for a in acc)
+        self._columns = np.full((stages, width), -1, dtype=np.int64)
+        self._planet_offset = np.zeros((stages, width))
+        for n in range(stages):
+            ring = 1 + np.flatnonzero((train.kind == RING_PLANET) & (train.stage == n))
+            self._columns[n, :len(ring)] = ring
+            self._planet_offset[n, :acc[n].planets] = planet_offsets(acc[n].planet_angles, acc[n].spec.angle)
+        self._path_width = np.array([a.spec.path_width for a in acc])
+        self._noise_gain = np.array([a.noise_gain for a in acc])
+        self._sos_res = np.stack([a._res for a in acc])
+        self._sos_aa = np.stack([a._aa for a in acc])
+        self._zi_res = np.stack([a._zi_res for a in acc])
+        self._zi_aa = np.stack([a._zi_aa for a in acc])
+        self._rms = np.concatenate([a._rms for a in acc])
+        for n, a in enumerate(acc):
+            a._zi_res, a._zi_aa, a._rms = self._zi_res[n], self._zi_aa[n], self._rms[n:n + 1]
         self._damping_xi, self._c_w = None, None
         self._ring_teeth = np.asarray(train.params.ring_teeth, dtype=np.int64)
         self._sun_ratio = mesh_per_sun_turn(train.params.sun_teeth[0], train.params.ring_teeth[0])
@@ -60,7 +78,7 @@ class SensorChain:
         self._window_filled = 0  # samples written so far (the newest ends at _window_filled % size)
 
     def process(self, block: SampleBlock) -> SensorOutput:
-        from .kernels import physical_batch
+        from .kernels import sensor_batch
 
         st = self.stepper
         tr = st.train
@@ -74,18 +92,19 @@ class SensorChain:
         physical = np.empty((n, 1 + 2 * nc))
         accel = np.empty((n, 2 + nst))
         carrier = np.empty((nst, n))
-        wrapped, unwrapped, pulses = np.empty(n), np.empty(n), np.empty(n)
+        unwrapped, pulses = np.empty(n), np.empty(n)
+        noise = np.empty((nst, n))
+        for k, a in enumerate(self.accelerometers):
+            a.draw_noise(noise[k])
         last_t, last_angle = (math.nan, 0.0) if self._last_t is None else (self._last_t, self._last_angle)
         phase = np.ascontiguousarray(block.phase)
-        n_pulses = physical_batch(
+        n_pulses = sensor_batch(
             t, np.ascontiguousarray(block.x), np.ascontiguousarray(block.xdot), phase, np.cos(phase), np.sin(phase),
             np.ascontiguousarray(block.turns), sc.stage, sc.k_mean, sc.k_amp, sc.cos_stiffness_phase,
             sc.sin_stiffness_phase, sc.is_shaft, float(st.backlash), self._c_w, sc.b_c, self._ring_teeth,
-            self._sun_ratio, physical, carrier, wrapped, unwrapped, last_t, last_angle, pulses)
-        accel[:, 0] = t
-        accel[:, -1] = wrapped
-        for k, (a, cols) in enumerate(zip(self.accelerometers, self._ring_columns)):
-            accel[:, 1 + k] = a.process_columns(physical, cols, carrier[k])
+            self._sun_ratio, physical, carrier, unwrapped, last_t, last_angle, pulses,
+            self._columns, self._planet_offset, self._path_width, self._sos_res, self._zi_res,
+            self._sos_aa, self._zi_aa, noise, self._noise_gain, self._rms, min(1.0, n / st.sample_rate), accel)
         pulses = pulses[:n_pulses]
         if n:
             self._last_angle, self._last_t = float(unwrapped[-1]), float(t[-1])

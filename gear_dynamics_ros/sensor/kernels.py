@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
 
 _jit = nb.njit(cache=True, nogil=True)
 
@@ -25,26 +26,67 @@ def _sosfilt_sample(sos, zi, y):
     return y
 
 
-@_jit
-def accelerometer(forces, columns, carrier, planet_angles, sensor_angle, width, sos_res, zi_res, sos_aa, zi_aa, out):
-    """Planet-pass window, housing resonance and anti-alias filter (second-order sections, transposed
-    direct form II, the state layout of scipy.signal.sosfilt's zi), sample by sample. Planet p's
-    ring-mesh force is forces[i, columns[p]] (read in place from the published table)."""
+@nb.njit(cache=True, nogil=True, inline="always")
+def _accelerometers(forces, columns, carrier, planet_offset, width, sos_res, zi_res, sos_aa, zi_aa, noise, noise_gain,
+                    rms, alpha, out, out_col):
+    """Each stage k's sensor into out[:, out_col + k]: planet-pass window, housing resonance and anti-alias
+    filter (second-order sections, transposed direct form II, the state layout of scipy.signal.sosfilt's
+    zi), sample by sample, then the noise.
+
+    Planet p of stage k has its ring-mesh force in forces[i, columns[k, p]] (read in place from the
+    published table; a column < 0 pads a stage with fewer planets) and is at carrier[k, i] + planet_offset[k, p]
+    - pi from the sensor (planet_offset: planet angle - sensor angle + pi, wrapped to [0, 2 pi), see
+    planet_offsets). Noise: with noise_gain[k] > 0,
+    noise[k] (standard normal) times noise_gain[k] times the running RMS rms[k] of the noiseless
+    signal, which is first moved towards this batch's RMS by the fraction alpha (rms[k] nan: none yet).
+    """
     two_pi = 2.0 * math.pi
     inv_two_pi = 1.0 / two_pi
-    half = 0.5 * width
-    for i in range(forces.shape[0]):
-        f = 0.0
-        for p in range(columns.shape[0]):
-            d = carrier[i] + planet_angles[p] - sensor_angle + math.pi
-            d = d - two_pi * math.floor(d * inv_two_pi) - math.pi  # wrapped to [-pi, pi), as % would
-            if abs(d) < half:
-                f += 0.5 * (1.0 + math.cos(two_pi * d / width)) * forces[i, columns[p]]
-        out[i] = _sosfilt_sample(sos_aa, zi_aa, _sosfilt_sample(sos_res, zi_res, f))
+    n = forces.shape[0]
+    for k in range(columns.shape[0]):
+        half = 0.5 * width[k]
+        col = out_col + k
+        sq = 0.0
+        for i in range(n):
+            f = 0.0
+            for p in range(columns.shape[1]):
+                if columns[k, p] < 0:
+                    break
+                d = carrier[k, i] + planet_offset[k, p]
+                if d >= two_pi:  # a carrier angle in [0, 2 pi), as the chain gives: one subtraction wraps it
+                    d -= two_pi
+                if not 0.0 <= d < two_pi:  # any other angle
+                    d -= two_pi * math.floor(d * inv_two_pi)
+                d -= math.pi  # the distance from the sensor in [-pi, pi), as % would give
+                if abs(d) < half:
+                    f += 0.5 * (1.0 + math.cos(two_pi * d / width[k])) * forces[i, columns[k, p]]
+            y = _sosfilt_sample(sos_aa[k], zi_aa[k], _sosfilt_sample(sos_res[k], zi_res[k], f))
+            out[i, col] = y
+            sq += y * y
+        if n and noise_gain[k] > 0.0:
+            batch_rms = math.sqrt(sq / n)
+            rms[k] = batch_rms if rms[k] != rms[k] else (1.0 - alpha) * rms[k] + alpha * batch_rms
+            scale = rms[k] * noise_gain[k]
+            for i in range(n):
+                out[i, col] += noise[k, i] * scale
 
 
 @_jit
-def physical_batch(t, x, xdot, phase, cos_phase, sin_phase, turns, stage, k_mean, k_amp, cos_k, sin_k, is_shaft,
+def accelerometers(forces, columns, carrier, planet_offset, width, sos_res, zi_res, sos_aa, zi_aa, noise, noise_gain,
+                   rms, alpha, out, out_col):
+    """_accelerometers on its own (one sensor's batch, or several)."""
+    _accelerometers(forces, columns, carrier, planet_offset, width, sos_res, zi_res, sos_aa, zi_aa, noise, noise_gain,
+                    rms, alpha, out, out_col)
+
+
+def planet_offsets(planet_angles, sensor_angle):
+    """planet_offset of _accelerometers: planet angle - sensor angle + pi, wrapped to [0, 2 pi)."""
+    off = np.mod(np.asarray(planet_angles, dtype=np.float64) - sensor_angle + math.pi, 2.0 * math.pi)
+    return np.where(off >= 2.0 * math.pi, 0.0, off)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _physical_rows(t, x, xdot, phase, cos_phase, sin_phase, turns, stage, k_mean, k_amp, cos_k, sin_k, is_shaft,
                    backlash, c_w, b_c, ring_teeth, sun_ratio, table, carrier, shaft_angle, unwrapped, last_t,
                    last_angle, pulses):
     """One batch of the physical outputs, written where they are published from:
@@ -61,34 +103,53 @@ def physical_batch(t, x, xdot, phase, cos_phase, sin_phase, turns, stage, k_mean
     two_pi = 2.0 * math.pi
     nc = x.shape[1]
     nst = carrier.shape[0]
+    # the backlash of each coordinate's g(x) (0 for a shaft: g(x) = x), so that g needs no branches
+    clear = np.empty(nc)
+    for l in range(nc):
+        clear[l] = 0.0 if is_shaft[l] else backlash
+    # whole mesh cycles change about once in ten samples: the modulo Z_r is redone only then
+    last_turn = np.full(nst, -1, dtype=np.int64)
+    cycles = np.zeros(nst, dtype=np.int64)
+    rev_prev = math.floor(last_angle / two_pi)
     for i in range(x.shape[0]):
         table[i, 0] = t[i]
         a = (two_pi * turns[i, 0] + phase[i, 0]) / sun_ratio
         unwrapped[i] = a
+        rev = math.floor(a / two_pi)
         t0, a0 = (last_t, last_angle) if i == 0 else (t[i - 1], unwrapped[i - 1])
-        if t0 == t0:  # not nan
-            rev = math.floor(a / two_pi)
-            if rev > math.floor(a0 / two_pi):
-                pulses[n_pulses] = t0 + (rev * two_pi - a0) / (a - a0) * (t[i] - t0)
-                n_pulses += 1
-        w = a - two_pi * math.floor(a / two_pi)
+        if t0 == t0 and rev > rev_prev:  # t0 nan: no sample before
+            pulses[n_pulses] = t0 + (rev * two_pi - a0) / (a - a0) * (t[i] - t0)
+            n_pulses += 1
+        rev_prev = rev
+        w = a - two_pi * rev
         shaft_angle[i] = w if w < two_pi else 0.0
         for n in range(nst):
-            z = ring_teeth[n]
-            cycles = turns[i, n] % z
-            carrier[n, i] = (two_pi * cycles + phase[i, n]) / z
+            if turns[i, n] != last_turn[n]:
+                last_turn[n] = turns[i, n]
+                cycles[n] = turns[i, n] % ring_teeth[n]
+            carrier[n, i] = (two_pi * cycles[n] + phase[i, n]) / ring_teeth[n]
         for l in range(nc):
             n = stage[l]
             k = k_mean[l] + k_amp[l] * (cos_phase[i, n] * cos_k[l] - sin_phase[i, n] * sin_k[l])
             xl = x[i, l]
-            if is_shaft[l]:
-                g = xl
-            elif xl > backlash:
-                g = xl - backlash
-            elif xl < -backlash:
-                g = xl + backlash
-            else:
-                g = 0.0
+            g = xl - min(max(xl, -clear[l]), clear[l])  # x - b, 0 or x + b; x for a shaft
             table[i, 1 + l] = b_c * (k * g + c_w[l] * xdot[i, l])
             table[i, 1 + nc + l] = b_c * xl
+    return n_pulses
+
+
+@_jit
+def sensor_batch(t, x, xdot, phase, cos_phase, sin_phase, turns, stage, k_mean, k_amp, cos_k, sin_k, is_shaft,
+                 backlash, c_w, b_c, ring_teeth, sun_ratio, table, carrier, unwrapped, last_t, last_angle, pulses,
+                 columns, planet_offset, width, sos_res, zi_res, sos_aa, zi_aa, noise, noise_gain, rms, alpha, accel):
+    """One batch of the whole sensor chain in one call: _physical_rows into table (mesh_physical) and the
+    carrier angles, then _accelerometers into accel[:, 1:1 + stages] (the accelerometer rows; the input shaft
+    angle goes to accel[:, -1] and t to accel[:, 0]). Returns the number of tachometer pulses."""
+    n_pulses = _physical_rows(t, x, xdot, phase, cos_phase, sin_phase, turns, stage, k_mean, k_amp, cos_k, sin_k,
+                              is_shaft, backlash, c_w, b_c, ring_teeth, sun_ratio, table, carrier, accel[:, -1],
+                              unwrapped, last_t, last_angle, pulses)
+    for i in range(t.shape[0]):
+        accel[i, 0] = t[i]
+    _accelerometers(table, columns, carrier, planet_offset, width, sos_res, zi_res, sos_aa, zi_aa, noise, noise_gain,
+                    rms, alpha, accel, 1)
     return n_pulses

@@ -2,7 +2,7 @@
 
 The stepper's samples are dimensionless (MODEL.md section 5); this module turns
 them into what instruments measure. No ROS here. The sensor chain computes them in
-one compiled pass (kernels.physical_batch); the numpy functions here are the plain
+one compiled pass (kernels.sensor_batch); the numpy functions here are the plain
 formulation the tests check that pass against.
 """
 

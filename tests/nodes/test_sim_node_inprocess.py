@@ -34,6 +34,30 @@ def test_pack_and_decode_round_trip():
     assert names == ["t", "a", "b", "xdot_a", "xdot_b"]
 
 
+
+@pytest.mark.parametrize("rows, columns", [(7, 31), (0, 31), (1, 1), (512, 31), (3, 32)])
+def test_directly_serialized_tables_are_the_messages_rclpy_would_serialize(rows, columns):
+    """sim_node publishes bytes built by serialize_table; a subscriber must get the same message as from
+    pack_table, for every label length and shape (CDR alignment depends on both)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from gear_dynamics_ros.nodes import messages
+
+    table = np.random.default_rng(rows).normal(size=(rows, columns))
+    for label in (messages.SAMPLES_LABEL, messages.EVENTS_LABEL, "s", "abcd"):
+        data = messages.serialize_table(table, label)
+        reference = serialize_message(messages._pack(table, label))
+        assert len(data) == len(reference)
+        msg = deserialize_message(data, Float64MultiArray)
+        assert msg == messages._pack(table, label)
+        np.testing.assert_array_equal(messages.decode_rows(msg), table)
+    t, x, xd = table[:, 0], np.ones((rows, 15)), np.zeros((rows, 15))
+    msg = deserialize_message(messages.serialize_samples(t, x, xd), Float64MultiArray)
+    assert msg == messages.pack_samples(t, x, xd)
+    msg = deserialize_message(messages.serialize_poincare(t, 2 * t, x, xd), Float64MultiArray)
+    assert msg == messages.pack_poincare(t, 2 * t, x, xd)
+
 @pytest.fixture
 def node(tmp_path, monkeypatch):
     import rclpy
@@ -46,8 +70,12 @@ def node(tmp_path, monkeypatch):
     context = Context()
     rclpy.init(context=context, domain_id=random.randint(1, 200))
     n = SimNode(context=context)
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
     n.published = {"samples": [], "diagnostics": []}
-    n._samples_pub.publish = n.published["samples"].append
+    # the node publishes the batches serialized (messages.serialize_samples)
+    n._samples_pub.publish = lambda data: n.published["samples"].append(deserialize_message(data, Float64MultiArray))
     n._diag_pub.publish = n.published["diagnostics"].append
     n._realtime = False  # one nominal batch per call, independent of the wall clock
     yield n
