@@ -3,10 +3,12 @@
 Two real sim_node instances (sensor_outputs false and true) in this process, each
 advancing and publishing one 512-sample batch per call of its timer callback
 (realtime off, so the wall clock does not gate it; no subscribers). The two are
-timed alternately, several rounds, so that changes in the shared machine's speed hit
-both alike; the node-level figures over DDS are bench/bench_sim_node.py's.
+timed alternately in many short rounds, so that changes in the shared machine's speed hit
+both alike. The machine's load only ever adds time, so the figure is the ratio of the two
+configurations' fastest rounds; the median of the round-by-round ratios is printed beside it.
+The node-level figures over DDS are bench/bench_sim_node.py's.
 
-Run: .venv/bin/python bench/bench_sensor_cost.py [--batches 200] [--rounds 5]
+Run: .venv/bin/python bench/bench_sensor_cost.py [--batches 50] [--rounds 30]
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ import time
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--batches", type=int, default=200, help="batches per timing")
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--batches", type=int, default=50, help="batches per timing")
+    parser.add_argument("--rounds", type=int, default=30)
     args = parser.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import rclpy
@@ -46,12 +48,15 @@ def main() -> None:
                 node._on_batch()
             times[flag].append((time.perf_counter() - start) / args.batches * 1e3)
     extra = sorted(b / a - 1 for a, b in zip(times[False], times[True]))
+    best = {flag: min(v) for flag, v in times.items()}
     print("# sim_node timer callback (advance + publish one 512-sample batch), one process, "
           f"{args.rounds} alternated rounds of {args.batches} batches")
-    print("ms per batch, dimensionless stream:", ", ".join(f"{v:.3f}" for v in times[False]))
-    print("ms per batch, with physical outputs:", ", ".join(f"{v:.3f}" for v in times[True]))
-    print("physical outputs cost, round by round (sorted):", ", ".join(f"{100 * x:.1f} %" for x in extra),
-          f"; median {100 * extra[len(extra) // 2]:.1f} %")
+    for flag, label in ((False, "dimensionless stream"), (True, "with physical outputs")):
+        v = sorted(times[flag])
+        print(f"ms per batch, {label}: fastest round {v[0]:.3f}, median {v[len(v) // 2]:.3f}, slowest {v[-1]:.3f}")
+    print(f"physical outputs cost: {100 * (best[True] / best[False] - 1):.1f} % (fastest rounds); "
+          f"round by round: median {100 * extra[len(extra) // 2]:.1f} %, "
+          f"quartiles {100 * extra[len(extra) // 4]:.1f} % to {100 * extra[3 * len(extra) // 4]:.1f} %")
     for node, context in zip(nodes.values(), contexts):
         node.destroy_node()
         rclpy.try_shutdown(context=context)

@@ -116,13 +116,6 @@ def pack_table(rows: np.ndarray) -> Float64MultiArray:
     return _pack(rows, SAMPLES_LABEL)
 
 
-def pack_rows(t: np.ndarray, *columns: np.ndarray) -> Float64MultiArray:
-    """A sensor batch: column t (s), then the given columns (each (n,) or (n, k)), dim[0] 'samples'."""
-    parts = [np.asarray(t, dtype=np.float64)[:, None]]
-    parts += [np.asarray(c, dtype=np.float64).reshape(len(t), -1) for c in columns]
-    return _pack(np.hstack(parts), SAMPLES_LABEL)
-
-
 def decode_rows(msg: Float64MultiArray) -> np.ndarray:
     """The (rows, columns) table of any of the package's Float64MultiArray topics (a view, no copy)."""
     rows, cols = msg.layout.dim[0].size, msg.layout.dim[1].size

@@ -307,14 +307,15 @@ class SimNode(Node):
         if keep < len(block):
             block = SampleBlock(block.tau[:keep], block.x[:keep], block.xdot[:keep], block.poincare_tau,
                                 block.poincare_x, block.poincare_xdot, phase=block.phase[:keep],
-                                turns=block.turns[:keep])
+                                turns=block.turns[:keep], cos_phase=block.cos_phase[:keep],
+                                sin_phase=block.sin_phase[:keep])
         out = self._sensor.process(block)
         pubs = self._sensor_pubs
         pubs["mesh_physical"].publish(messages.serialize_table(out.physical_rows))  # t, forces, displacements
         # the tachometer angle travels with the accelerometers, as a DAQ records a tacho channel
         pubs["accelerometer"].publish(messages.serialize_table(out.accelerometer_rows))
         if len(out.pulses):
-            pubs["tachometer/pulses"].publish(messages.pack_rows(out.pulses))
+            pubs["tachometer/pulses"].publish(messages.serialize_table(out.pulses[:, None]))
 
     def _apply_ramp(self, n: int) -> None:
         """Move the speed towards the target, by at most speed_ramp_limit * (n / sample_rate)."""

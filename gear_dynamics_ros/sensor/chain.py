@@ -98,8 +98,10 @@ class SensorChain:
             a.draw_noise(noise[k])
         last_t, last_angle = (math.nan, 0.0) if self._last_t is None else (self._last_t, self._last_angle)
         phase = np.ascontiguousarray(block.phase)
+        cos_phase = np.cos(phase) if block.cos_phase is None else np.ascontiguousarray(block.cos_phase)
+        sin_phase = np.sin(phase) if block.sin_phase is None else np.ascontiguousarray(block.sin_phase)
         n_pulses = sensor_batch(
-            t, np.ascontiguousarray(block.x), np.ascontiguousarray(block.xdot), phase, np.cos(phase), np.sin(phase),
+            t, np.ascontiguousarray(block.x), np.ascontiguousarray(block.xdot), phase, cos_phase, sin_phase,
             np.ascontiguousarray(block.turns), sc.stage, sc.k_mean, sc.k_amp, sc.cos_stiffness_phase,
             sc.sin_stiffness_phase, sc.is_shaft, float(st.backlash), self._c_w, sc.b_c, self._ring_teeth,
             self._sun_ratio, physical, carrier, unwrapped, last_t, last_angle, pulses,

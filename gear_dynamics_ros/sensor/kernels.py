@@ -94,8 +94,8 @@ def _physical_rows(t, x, xdot, phase, cos_phase, sin_phase, turns, stage, k_mean
     table[i] = [t, forces (N), displacements (m)] (the mesh_physical rows), carrier[n, i] the carrier
     angle of stage n (rad in [0, 2 pi), whole mesh cycles reduced modulo Z_r first, so the angle keeps
     full precision however long the run), shaft_angle[i] the input shaft angle wrapped to [0, 2 pi) and
-    unwrapped[i] the same unwrapped (rad). cos_phase, sin_phase: of phase (numpy computes them faster,
-    vectorised). Returns the number of once-per-revolution pulses written to pulses: the times (s) where the
+    unwrapped[i] the same unwrapped (rad). cos_phase, sin_phase: of phase (the stepper's own, from
+    its block). Returns the number of once-per-revolution pulses written to pulses: the times (s) where the
     unwrapped angle crosses 2 pi k, linearly interpolated between samples, the first interval starting at
     (last_t, last_angle), the previous batch's last sample (last_t nan: none).
     """

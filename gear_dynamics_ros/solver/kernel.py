@@ -518,7 +518,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             mesh, mesh_stage, omega, minv, acc0, body_offset, planets, mesh_offset, shaft,
             ex, w, wx, cm, sm, ce, se, pre,
             counters, max_splits, out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, divergence_limit,
-            turns, out_phase, out_turns, fault, window, kick_dir, kick_damp, ex_valid):
+            turns, out_phase, out_turns, fault, window, kick_dir, kick_damp, ex_valid, out_cs):
     """Advance by n_samples output samples; returns (samples done, events, status).
 
     Sample k of the run lies at tau = k * dtau_sample exactly (sample_index[0]
@@ -790,6 +790,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
         out_tau[k] = st[0]
         for n in range(nst):  # mesh phase = 2 pi turns + phase: which tooth is in mesh, where the carrier is
             out_phase[k, n] = phase[n]
+            out_cs[0, k, n] = c[n]  # cos and sin of the phase, as the excitation used them
+            out_cs[1, k, n] = s[n]
             out_turns[k, n] = turns[n]
         if early:
             mesh_state(w8, w9, ex, ps, body_offset, planets, mesh_offset, out_x, k, out_xd, k)

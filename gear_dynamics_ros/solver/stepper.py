@@ -41,6 +41,9 @@ class SampleBlock:
     #: stage mesh phases at each sample: total mesh phase = 2 pi turns + phase (rad)
     phase: np.ndarray | None = None  # (n, stages), in [0, 2 pi)
     turns: np.ndarray | None = None  # (n, stages), whole mesh cycles since the start
+    #: cos and sin of phase at each sample, as the kernel's excitation used them (the sensor chain's too)
+    cos_phase: np.ndarray | None = None  # (n, stages)
+    sin_phase: np.ndarray | None = None  # (n, stages)
 
     def __len__(self) -> int:
         return len(self.tau)
@@ -351,6 +354,7 @@ class MeshStepper:
         ev_x = np.empty((max_ev, nc))
         ev_xd = np.empty((max_ev, nc))
         out_phase = np.empty((n_samples, self.params.num_stages))
+        out_cs = np.empty((2, n_samples, self.params.num_stages))
         out_turns = np.empty((n_samples, self.params.num_stages), dtype=np.int64)
         w = self._work
         done, n_ev, status = kernel.advance(
@@ -361,14 +365,15 @@ class MeshStepper:
             w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], w["pre"], self._counters, MAX_SPLITS_PER_STEP,
             out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
             self.turns, out_phase, out_turns, self._fault, max(self.switch_window, MIN_SWITCH_WINDOW) * self.step,
-            self._kick_dir, self._kick_damp, self._ex_valid,
+            self._kick_dir, self._kick_damp, self._ex_valid, out_cs,
         )
         self._sync_stats()
         # No per-call clean-up of the rigid velocity: A^T f has no rigid component, so
         # only round-off can put one there, and touching the state here would make
         # the result depend on how a run is split into calls.
         block = SampleBlock(out_tau[:done], out_x[:done], out_xd[:done], ev_tau[:n_ev], ev_x[:n_ev], ev_xd[:n_ev],
-                            phase=out_phase[:done], turns=out_turns[:done])
+                            phase=out_phase[:done], turns=out_turns[:done], cos_phase=out_cs[0, :done],
+                            sin_phase=out_cs[1, :done])
         block.diverged = status == kernel.STATUS_DIVERGED
         if status == kernel.STATUS_EVENT_OVERFLOW:  # cannot happen with max_ev above; fail loudly if it does
             raise RuntimeError("Poincare event buffer overflow")
