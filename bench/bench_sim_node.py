@@ -6,8 +6,12 @@ it spends integrating and publishing (its compute_share, so headroom = 1 / share
 and the end-to-end latency from a sample's due time to its receipt here.
 
 Run: .venv/bin/python bench/bench_sim_node.py [--seconds 10] [--rounds 3]
-Two runs: the dimensionless stream alone (sensor_outputs:=false) and with the
-physical outputs and accelerometers; their compute-share ratio is the sensor's cost.
+Two configurations: the dimensionless stream alone (sensor_outputs:=false) and with the
+physical outputs and accelerometers; their compute-share ratio is the sensor's cost. Each
+also runs as fast as it goes (realtime:=false) with the same subscriber: the real-time
+factor it then reaches is the headroom measured directly. (In real time the node sleeps
+between batches and each batch starts with cold caches, which makes 1 / compute share
+the lower, more pessimistic figure.)
 """
 
 from __future__ import annotations
@@ -77,10 +81,16 @@ def measure(seconds: float, extra: list[str]) -> dict:
                 shares.append(float(diag.pop("compute_share")))
         wall = time.monotonic() - wall0
         cpu = cpu_seconds(proc.pid) - cpu0
-        origin = float(diag.get("schedule_origin_monotonic_s", "nan"))
-        origin_sample = int(diag.get("schedule_origin_sample", "0"))
         rate = 51200.0
         sim_span = sum(n for _, _, n in received) / rate
+        if "realtime:=false" in extra:  # as fast as it goes: the real-time factor is the headroom itself
+            return {
+                "achieved real-time factor (simulated s received / wall s) = headroom": f"{sim_span / wall:.2f}",
+                "node CPU share of one core (/proc)": f"{cpu / wall:.2f}",
+                "batches received": f"{len(received)}",
+            }
+        origin = float(diag.get("schedule_origin_monotonic_s", "nan"))
+        origin_sample = int(diag.get("schedule_origin_sample", "0"))
         lat = np.array([r - (origin + (round(t * rate) - origin_sample) / rate) for r, t, _ in received])
         share = float(np.median(shares)) if shares else float("nan")
         return {
@@ -108,10 +118,12 @@ def main() -> None:
                              "hits both alike; the tables show the run with the median compute share")
     args = parser.parse_args()
     key = "node compute share (integrating and publishing)"
-    runs: dict[str, list[dict[str, str]]] = {"plain": [], "sensor": []}
+    runs: dict[str, list[dict[str, str]]] = {"plain": [], "sensor": [], "plain_fast": [], "sensor_fast": []}
     for _ in range(args.rounds):
         runs["plain"].append(measure(args.seconds, ["-p", "sensor_outputs:=false"]))
         runs["sensor"].append(measure(args.seconds, ["-p", "sensor_outputs:=true"]))
+        runs["plain_fast"].append(measure(args.seconds, ["-p", "sensor_outputs:=false", "-p", "realtime:=false"]))
+        runs["sensor_fast"].append(measure(args.seconds, ["-p", "sensor_outputs:=true", "-p", "realtime:=false"]))
 
     def median_run(rs):
         return sorted(rs, key=lambda r: float(r[key]))[len(rs) // 2]
@@ -123,7 +135,18 @@ def main() -> None:
     print("|---|---|---|")
     for k in plain:
         print(f"| {k} | {plain[k]} | {sensor[k]} |")
-    shares = {name: [float(r[key]) for r in rs] for name, rs in runs.items()}
+    fast_key = "achieved real-time factor (simulated s received / wall s) = headroom"
+    fast = {name: sorted(runs[name], key=lambda r: float(r[fast_key]))[len(runs[name]) // 2]
+            for name in ("plain_fast", "sensor_fast")}
+    print(f"\n# the same, as fast as it goes (realtime:=false), the same subscriber; the median run of each")
+    print("| figure | dimensionless stream only | with physical outputs and accelerometers |")
+    print("|---|---|---|")
+    for k in fast["plain_fast"]:
+        print(f"| {k} | {fast['plain_fast'][k]} | {fast['sensor_fast'][k]} |")
+    print("real-time factors, run by run: dimensionless "
+          f"{[float(r[fast_key]) for r in runs['plain_fast']]}, with physical outputs "
+          f"{[float(r[fast_key]) for r in runs['sensor_fast']]}")
+    shares = {name: [float(r[key]) for r in runs[name]] for name in ("plain", "sensor")}
     ratios = [b / a - 1 for a, b in zip(shares["plain"], shares["sensor"])]
     print(f"\ncompute shares, run by run: dimensionless {shares['plain']}, with physical outputs {shares['sensor']}")
     print(f"physical outputs cost, pair by pair: {', '.join(f'{100 * r:.1f} %' for r in ratios)}; "
