@@ -62,7 +62,7 @@ from ..analysis.rolling import (
 from ..model.parameters import ParameterError
 from . import messages
 from .descriptors import TYPE_NAMES, descriptor
-from .spin import run_until_signal
+from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
 
 NODE_NAME = "analysis_node"
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -244,9 +244,10 @@ class AnalysisNode(Node):
         # ---- topics
         # 3 s of batches: room to catch up after a stall before KEEP_LAST drops (which shows as a gap)
         in_data = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300, reliability=ReliabilityPolicy.RELIABLE)
-        self._spectrum_pub = self.create_publisher(Float64MultiArray, "spectrum", DEFAULT_QOS)
-        self._motion_pub = self.create_publisher(String, "motion", LATCHED_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._spectrum_pub = self.create_publisher(Float64MultiArray, "spectrum", DEFAULT_QOS,
+                                                   event_callbacks=QUIET_PUBLISHER)
+        self._motion_pub = self.create_publisher(String, "motion", LATCHED_QOS, event_callbacks=QUIET_PUBLISHER)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=QUIET_PUBLISHER)
         analysed = [
             ("mesh_displacement", Float64MultiArray, in_data, DATA_QOS, self._on_batch),
             ("poincare", Float64MultiArray, in_data, DATA_QOS, self._on_poincare),
@@ -292,7 +293,8 @@ class AnalysisNode(Node):
         """A serialized (raw) subscription whose bytes are recorded as received, then analysed (if handler)."""
         name = self.resolve_topic_name(topic)
         self._record_topics[name] = (_type_name(msg_type), offered)
-        return self.create_subscription(msg_type, topic, self._receiver(name, msg_type, handler), qos, raw=True)
+        return self.create_subscription(msg_type, topic, self._receiver(name, msg_type, handler), qos, raw=True,
+                                        event_callbacks=QUIET_SUBSCRIPTION)
 
     def _receiver(self, name: str, msg_type: type, handler):
         """The raw callback of a topic: record the bytes as received, then deserialize once for the analysis."""

@@ -67,7 +67,7 @@ from ..sensor.chain import SensorChain
 from ..solver.stepper import MeshStepper, SampleBlock
 from . import messages
 from .descriptors import TYPE_NAMES, descriptor
-from .spin import run_until_signal
+from .spin import QUIET_PUBLISHER, run_until_signal
 
 NODE_NAME = "sim_node"
 #: model parameters that may change while the simulation runs
@@ -202,11 +202,15 @@ class SimNode(Node):
         data_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._samples_pub = self.create_publisher(Float64MultiArray, "mesh_displacement", data_qos)
-        self._poincare_pub = self.create_publisher(Float64MultiArray, "poincare", data_qos)
-        self._description_pub = self.create_publisher(String, "mesh_displacement/description", latched)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10)
+        self._samples_pub = self.create_publisher(Float64MultiArray, "mesh_displacement", data_qos,
+                                                  event_callbacks=QUIET_PUBLISHER)
+        self._poincare_pub = self.create_publisher(Float64MultiArray, "poincare", data_qos,
+                                                   event_callbacks=QUIET_PUBLISHER)
+        self._description_pub = self.create_publisher(String, "mesh_displacement/description", latched,
+                                                      event_callbacks=QUIET_PUBLISHER)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=QUIET_PUBLISHER)
+        self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10,
+                                                                            event_callbacks=QUIET_PUBLISHER)
         self._sensor = None
         if self._node["sensor_outputs"]:
             spec = AccelerometerSpec(
@@ -219,7 +223,8 @@ class SimNode(Node):
                 self._sensor = SensorChain(self._stepper, spec)
             except ValueError as err:
                 raise ParameterError(str(err)) from None
-            self._sensor_pubs = {name: self.create_publisher(Float64MultiArray, name, data_qos)
+            self._sensor_pubs = {name: self.create_publisher(Float64MultiArray, name, data_qos,
+                                                             event_callbacks=QUIET_PUBLISHER)
                                  for name in messages.SENSOR_UNITS}
         self.create_subscription(Float64, "speed", self._on_speed, 10)
         self.create_subscription(Float64, "damping", self._on_damping, 10)

@@ -9,11 +9,20 @@ from typing import Any
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ..model.parameters import ParameterError
+
+#: By default rclpy gives every publisher and subscription two event handlers (warnings on an
+#: incompatible QoS or type), and the executor walks every handler on every wake: at 100 batches
+#: per second over a dozen topics that bookkeeping was a large part of the nodes' CPU. The package's
+#: own data topics go without them (the other side of a mismatch still warns, and the analysis
+#: node reports a stream that never arrives); the inputs users publish to (speed, damping) keep them.
+QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
+QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[str] | None = None,
