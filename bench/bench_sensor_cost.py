@@ -6,7 +6,9 @@ advancing and publishing one 512-sample batch per call of its timer callback
 timed alternately in many short rounds, so that changes in the shared machine's speed hit
 both alike. The machine's load only ever adds time, so the figure is the ratio of the two
 configurations' fastest rounds; the median of the round-by-round ratios is printed beside it.
-The node-level figures over DDS are bench/bench_sim_node.py's.
+The node-level figures over DDS are bench/bench_sim_node.py's. Last, the dimensionless
+node's batch is timed after pauses of 0 to 9 ms, as the real-time node sleeps between
+batches: the cold start that makes its compute share higher than back-to-back timing.
 
 Run: .venv/bin/python bench/bench_sensor_cost.py [--batches 50] [--rounds 30]
 """
@@ -57,6 +59,20 @@ def main() -> None:
     print(f"physical outputs cost: {100 * (best[True] / best[False] - 1):.1f} % (fastest rounds); "
           f"round by round: median {100 * extra[len(extra) // 2]:.1f} %, "
           f"quartiles {100 * extra[len(extra) // 4]:.1f} % to {100 * extra[3 * len(extra) // 4]:.1f} %")
+    # the real-time node idles between batches: what a pause before a batch does to its cost
+    node = nodes[False]
+    print("# the dimensionless node's batch after a pause (as in real time, where it sleeps between batches)")
+    for pause in (0.0, 0.001, 0.004, 0.009):
+        spent = []
+        for _ in range(150):
+            if pause:
+                time.sleep(pause)
+            start = time.perf_counter()
+            node._on_batch()
+            spent.append(time.perf_counter() - start)
+        spent.sort()
+        print(f"pause {1e3 * pause:.0f} ms before each batch: median {1e3 * spent[75]:.3f} ms, "
+              f"fastest {1e3 * spent[0]:.3f} ms")
     for node, context in zip(nodes.values(), contexts):
         node.destroy_node()
         rclpy.try_shutdown(context=context)
