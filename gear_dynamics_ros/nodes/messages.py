@@ -92,13 +92,37 @@ def _cdr_prefix(n: int, c: int, row_label: str) -> bytes:
     return bytes(out)
 
 
-def serialize_table(rows: np.ndarray, row_label: str = SAMPLES_LABEL) -> bytes:
-    """The serialized Float64MultiArray of _pack(rows, row_label), built directly: the same message for any
-    subscriber, at half the cost of building the message object and publishing that (one copy of the doubles).
-    Publisher.publish takes these bytes as they are."""
+@lru_cache(maxsize=1)
+def direct_serialization_matches() -> bool:
+    """Whether the middleware serializes as _cdr_prefix assumes (XCDR1, as rmw_fastrtps in Jazzy): checked
+    once against rclpy's own serialization of a probe table."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    probe = np.arange(6.0).reshape(2, 3)
+    for label in (SAMPLES_LABEL, EVENTS_LABEL):
+        data = _direct(probe, label)
+        reference = _pack(probe, label)
+        if len(data) != len(serialize_message(reference)) or deserialize_message(data, Float64MultiArray) != reference:
+            return False
+    return True
+
+
+def _direct(rows: np.ndarray, row_label: str) -> bytes:
     rows = np.ascontiguousarray(rows, dtype="<f8")
     n, c = rows.shape
     return b"".join((_cdr_prefix(n, c, row_label), rows.data if rows.size else b""))
+
+
+def serialize_table(rows: np.ndarray, row_label: str = SAMPLES_LABEL) -> bytes:
+    """The serialized Float64MultiArray of _pack(rows, row_label), built directly: the same message for any
+    subscriber, at half the cost of building the message object and publishing that (one copy of the doubles).
+    Publisher.publish takes these bytes as they are. Should the middleware serialize otherwise
+    (direct_serialization_matches), rclpy serializes the message instead."""
+    if not direct_serialization_matches():
+        from rclpy.serialization import serialize_message
+
+        return serialize_message(_pack(rows, row_label))
+    return _direct(rows, row_label)
 
 
 def serialize_samples(t: np.ndarray, x: np.ndarray, xdot: np.ndarray) -> bytes:

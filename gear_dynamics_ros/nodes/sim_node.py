@@ -312,8 +312,9 @@ class SimNode(Node):
         if keep < len(block):
             block = SampleBlock(block.tau[:keep], block.x[:keep], block.xdot[:keep], block.poincare_tau,
                                 block.poincare_x, block.poincare_xdot, phase=block.phase[:keep],
-                                turns=block.turns[:keep], cos_phase=block.cos_phase[:keep],
-                                sin_phase=block.sin_phase[:keep])
+                                turns=block.turns[:keep],
+                                cos_phase=None if block.cos_phase is None else block.cos_phase[:keep],
+                                sin_phase=None if block.sin_phase is None else block.sin_phase[:keep])
         out = self._sensor.process(block)
         pubs = self._sensor_pubs
         pubs["mesh_physical"].publish(messages.serialize_table(out.physical_rows))  # t, forces, displacements

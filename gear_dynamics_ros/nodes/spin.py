@@ -19,8 +19,10 @@ from ..model.parameters import ParameterError
 #: By default rclpy gives every publisher and subscription two event handlers (warnings on an
 #: incompatible QoS or type), and the executor walks every handler on every wake: at 100 batches
 #: per second over a dozen topics that bookkeeping was a large part of the nodes' CPU. The package's
-#: own data topics go without them (the other side of a mismatch still warns, and the analysis
-#: node reports a stream that never arrives); the inputs users publish to (speed, damping) keep them.
+#: own data topics go without them: a foreign node on the other side of a mismatch still warns with its
+#: own handlers, and between sim_node and the analysis node a stream that never arrives shows as the
+#: analysis node's "waiting for mesh_displacement" status. The inputs users publish to (speed, damping)
+#: keep them.
 QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
 QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 

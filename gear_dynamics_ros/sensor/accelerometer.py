@@ -70,12 +70,16 @@ class VirtualAccelerometer:
         self._zi_res = np.zeros((self._res.shape[0], 2))
         self._zi_aa = np.zeros((self._aa.shape[0], 2))
         self._rng = np.random.default_rng(spec.seed)
-        #: running RMS of the noiseless signal (nan until the first batch); an array so that a SensorChain
-        #: can hold the states of all its sensors side by side (these are then views into its arrays)
+        #: running RMS of the noiseless signal (nan until the first noisy batch; stays nan without noise);
+        #: an array so that a SensorChain can hold the states of all its sensors side by side (these are
+        #: then views into its arrays)
         self._rms = np.full(1, np.nan)
-        #: noise amplitude per unit RMS (0: no noise)
-        self.noise_gain = 0.0 if math.isinf(spec.snr_db) else 10.0 ** (-spec.snr_db / 20.0)
         self.planet_angles = 2.0 * math.pi * np.arange(planets) / planets
+
+    @property
+    def noise_gain(self) -> float:
+        """Noise amplitude per unit RMS, 10^(-snr_db / 20) (0: no noise); fixed by the spec."""
+        return 0.0 if math.isinf(self.spec.snr_db) else 10.0 ** (-self.spec.snr_db / 20.0)
 
     def force_at_sensor(self, ring_forces: np.ndarray, carrier_angle: np.ndarray) -> np.ndarray:
         """Sum over planets of path gain x ring-planet force (N), per sample."""
@@ -99,13 +103,17 @@ class VirtualAccelerometer:
         """As process, with planet p's ring-mesh force in forces[:, columns[p]] (no copy of the table)."""
         from .kernels import accelerometers, planet_offsets
 
+        columns = np.asarray(columns, dtype=np.int64)
+        if len(columns) != self.planets or (len(columns) and not 0 <= columns.min() <= columns.max() < forces.shape[1]):
+            raise ValueError(f"columns {columns.tolist()}: allowed: {self.planets} indices into the "
+                             f"{forces.shape[1]} columns of forces")
         n = len(carrier_angle)
         out = np.empty((n, 1))
         noise = np.empty((1, n))
         self.draw_noise(noise[0])
         # the running RMS moves by n / fs per batch: about a second's memory, so the noise level does not
         # jump from batch to batch
-        accelerometers(forces, np.asarray(columns, dtype=np.int64)[None, :],
+        accelerometers(forces, columns[None, :],
                        np.ascontiguousarray(carrier_angle, dtype=np.float64)[None, :],
                        planet_offsets(self.planet_angles, self.spec.angle)[None, :], np.array([self.spec.path_width]),
                        self._res[None], self._zi_res[None], self._aa[None], self._zi_aa[None], noise,

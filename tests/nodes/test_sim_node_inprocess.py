@@ -34,7 +34,6 @@ def test_pack_and_decode_round_trip():
     assert names == ["t", "a", "b", "xdot_a", "xdot_b"]
 
 
-
 @pytest.mark.parametrize("rows, columns", [(7, 31), (0, 31), (1, 1), (512, 31), (3, 32)])
 def test_directly_serialized_tables_are_the_messages_rclpy_would_serialize(rows, columns):
     """sim_node publishes bytes built by serialize_table; a subscriber must get the same message as from
@@ -57,6 +56,8 @@ def test_directly_serialized_tables_are_the_messages_rclpy_would_serialize(rows,
     assert msg == messages.pack_samples(t, x, xd)
     msg = deserialize_message(messages.serialize_poincare(t, 2 * t, x, xd), Float64MultiArray)
     assert msg == messages.pack_poincare(t, 2 * t, x, xd)
+    assert messages.direct_serialization_matches()  # so the bytes above are the directly built ones
+
 
 @pytest.fixture
 def node(tmp_path, monkeypatch):
@@ -81,6 +82,14 @@ def node(tmp_path, monkeypatch):
     yield n
     n.destroy_node()
     rclpy.try_shutdown(context=context)
+
+
+def test_data_publishers_go_without_event_handlers_and_inputs_keep_theirs(node):
+    quiet = [node._samples_pub, node._poincare_pub, node._description_pub, node._diag_pub,
+             *node._sensor_pubs.values()]
+    assert all(not pub.event_handlers for pub in quiet)
+    inputs = [s for s in node.subscriptions if s.topic_name in ("/speed", "/damping")]
+    assert len(inputs) == 2 and all(s.event_handlers for s in inputs)
 
 
 @pytest.mark.parametrize("how", ["non-finite", "diverged"])

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gear_dynamics_ros.model.parameters import load_parameters
+from gear_dynamics_ros.model.train import RING_PLANET
 from gear_dynamics_ros.sensor.accelerometer import AccelerometerSpec, path_gain
 from gear_dynamics_ros.sensor.chain import SensorChain
 from gear_dynamics_ros.sensor.indicators import condition_indicators
@@ -96,6 +97,54 @@ def test_noise_follows_the_snr():
     noise = noisy.acceleration[:, 0] - clean.acceleration[:, 0]
     snr = 20 * np.log10(np.std(clean.acceleration[:, 0]) / np.std(noise))
     assert snr == pytest.approx(20.0, abs=1.5)
+
+
+
+def test_noisy_chain_equals_the_plain_formulation_for_every_stage_and_batch():
+    """Both stages' accelerometers with noise, over batches of varied length (one empty), against the
+    formulation written out with numpy and scipy: planet-pass window, sosfilt with its state carried,
+    the running RMS (the first batch its own, then moved by n / fs) and each sensor's seeded normals."""
+    from scipy import signal
+
+    from gear_dynamics_ros.sensor.accelerometer import VirtualAccelerometer
+    from gear_dynamics_ros.sensor.physical import carrier_angle
+
+    st = MeshStepper(load_parameters([PAPER], ["xi=0.12"]))
+    st.advance_periods(100)
+    spec = AccelerometerSpec(snr_db=25.0, seed=7)
+    chain = SensorChain(st, spec, angles=[0.3, 2.0])
+    ring = [np.flatnonzero((st.train.kind == RING_PLANET) & (st.train.stage == n)) for n in range(2)]
+    assert [len(r) for r in ring] == [3, 4]
+    fresh = [VirtualAccelerometer(AccelerometerSpec(snr_db=25.0, seed=7 + n, angle=a), len(ring[n]), FS)
+             for n, a in enumerate((0.3, 2.0))]
+    zi = [[np.zeros((f._res.shape[0], 2)), np.zeros((f._aa.shape[0], 2))] for f in fresh]
+    rms = [None, None]
+    for n_samples in (700, 0, 1, 2048):
+        block = st.advance(n_samples)
+        out = chain.process(block)
+        assert out.acceleration.shape == (n_samples, 2)
+        for k, f in enumerate(fresh):
+            if not n_samples:  # (scipy's sosfilt refuses an empty signal)
+                continue
+            force = f.force_at_sensor(out.force[:, ring[k]], carrier_angle(st.train, k, block.phase, block.turns))
+            y, zi[k][0] = signal.sosfilt(f._res, force, zi=zi[k][0])
+            y, zi[k][1] = signal.sosfilt(f._aa, y, zi=zi[k][1])
+            batch_rms = math.sqrt(float(np.mean(y * y)))
+            alpha = min(1.0, n_samples / FS)
+            rms[k] = batch_rms if rms[k] is None else (1 - alpha) * rms[k] + alpha * batch_rms
+            y = y + f._rng.standard_normal(n_samples) * rms[k] * 10 ** (-25.0 / 20)
+            np.testing.assert_allclose(out.acceleration[:, k], y, rtol=1e-9, atol=1e-9 * (np.abs(y).max() + 1))
+
+
+def test_accelerometers_share_their_state_with_the_chain():
+    """A sensor used on its own between two batches of the chain moves the chain's filter state too."""
+    st, block, _, chain = run(seconds=0.01)
+    before = chain._zi_res.copy()
+    a = chain.accelerometers[0]
+    a.process(np.ones((10, 3)), np.zeros(10))
+    assert not np.array_equal(chain._zi_res[0], before[0]) and np.array_equal(chain._zi_res[1], before[1])
+    with pytest.raises(ValueError, match="columns"):
+        a.process_columns(np.ones((10, 3)), np.array([-1, 0, 1]), np.zeros(10))
 
 
 def test_indicators_on_known_signals():

@@ -94,6 +94,20 @@ def test_chunked_advance_equals_one_call():
     assert np.array_equal(x, one.x)
     assert np.array_equal(np.concatenate([p.poincare_tau for p in parts]), one.poincare_tau)
 
+    assert np.array_equal(np.concatenate([p.cos_phase for p in parts]), one.cos_phase)
+
+
+def test_phase_cos_sin_returned_are_those_of_the_phase():
+    """The cos/sin a block carries (the sensor chain uses them) agree with the phase across Poincare
+    events (stage 1's phase restarts there), the resynchronisation every 64 samples, and calls."""
+    st = stepper()
+    blocks = [st.advance(n) for n in (1, 63, 130, 2000)]
+    assert sum(len(b.poincare_tau) for b in blocks) > 100
+    for b in blocks:
+        assert b.cos_phase.shape == b.sin_phase.shape == b.phase.shape
+        assert np.abs(b.cos_phase - np.cos(b.phase)).max() <= 1e-12
+        assert np.abs(b.sin_phase - np.sin(b.phase)).max() <= 1e-12
+
 
 def test_samples_are_uniform_and_continue_across_calls():
     st = stepper()
