@@ -27,6 +27,20 @@ QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
 QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
+def release_handles(executor: SingleThreadedExecutor) -> None:
+    """Shut the executor down and let go of the entity handles it still holds.
+
+    spin_once leaves rclpy's ready-callback generator suspended inside the block that holds every
+    entity's handle; a node destroyed then has its entities' destruction deferred past its own, which
+    can segfault. Closing the generator lets the handles go first.
+    """
+    executor.shutdown(timeout_sec=1.0)
+    pending = getattr(executor, "_cb_iter", None)  # rclpy's own attribute (the pinned Jazzy rclpy)
+    if pending is not None:
+        pending.close()
+        executor._cb_iter = None
+
+
 def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[str] | None = None,
                      drain_s: float = 0.0) -> int:
     """Spin the node made by make_node; returns 0 on a signal or external shutdown, 1 for bad parameters.
@@ -44,6 +58,7 @@ def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[s
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    executor = None
     status = 0
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -61,6 +76,8 @@ def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[s
         rclpy.logging.get_logger(node_name).fatal(f"invalid parameters: {err}")
         status = 1
     finally:
+        if executor is not None:
+            release_handles(executor)
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:

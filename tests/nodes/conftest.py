@@ -165,7 +165,9 @@ class Probe:
     def close(self) -> None:
         import rclpy
 
-        self.executor.shutdown(timeout_sec=1.0)
+        from gear_dynamics_ros.nodes.spin import release_handles
+
+        release_handles(self.executor)  # before the node goes (see there)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
