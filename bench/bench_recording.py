@@ -4,7 +4,9 @@ Runs sim_node and analysis_node (separate processes) for --seconds per configura
 recording with zstd, recording uncompressed, and not recording. For each: the
 analysis node's CPU share of one core (/proc), the batches sim_node published vs
 those in the file (loss), gaps the node counted, and the file size per simulated
-minute. Headroom = 1 / CPU share.
+minute. Headroom = 1 / CPU share. The CPU share is also split by thread (main, the
+other Python threads such as the MCAP writer, the middleware's), which shows where
+recording costs.
 
 Run: .venv/bin/python bench/bench_recording.py [--seconds 10]
 """
@@ -30,6 +32,21 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def thread_cpu(pid: int) -> dict[str, float]:
+    """CPU seconds of a process by kind of thread: the main thread (executor, callbacks, analysis), the
+    other Python threads (the MCAP writer, the classifier pool) and the middleware's (named dds.*)."""
+    out = {"main": 0.0, "other Python": 0.0, "DDS": 0.0}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            name = (task / "comm").read_text().strip()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        kind = "main" if task.name == str(pid) else ("DDS" if name.startswith("dds") else "other Python")
+        out[kind] += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return out
+
+
 def run(seconds: float, record: bool, compression: str) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(100, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE), ROS_LOG_DIR=tempfile.mkdtemp())
@@ -43,15 +60,17 @@ def run(seconds: float, record: bool, compression: str) -> dict:
     sim = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node", "--ros-args",
                             "--params-file", params], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     time.sleep(4.0)  # transient and discovery
-    c0, w0 = cpu_seconds(analysis.pid), time.monotonic()
+    c0, w0, t0 = cpu_seconds(analysis.pid), time.monotonic(), thread_cpu(analysis.pid)
     time.sleep(seconds)
-    share = (cpu_seconds(analysis.pid) - c0) / (time.monotonic() - w0)
+    wall = time.monotonic() - w0
+    share = (cpu_seconds(analysis.pid) - c0) / wall
+    threads = {k: (v - t0[k]) / wall for k, v in thread_cpu(analysis.pid).items()}
     sim.send_signal(signal.SIGINT)
     sim.wait(timeout=30)
     time.sleep(1.0)
     analysis.send_signal(signal.SIGINT)
     analysis.wait(timeout=60)
-    result = {"cpu": share}
+    result = {"cpu": share, "threads": threads}
     if record:
         from gear_dynamics_ros.recording.reader import read_messages
 
@@ -90,6 +109,10 @@ def main() -> None:
         extra = (f"{r['mb_per_min']:.0f} | {r['batches']} ({r['span']:.1f} s) | {r['gaps']}" if "mb_per_min" in r
                  else "- | - | -")
         print(f"| {name} | {r['cpu']:.2f} | {1 / r['cpu']:.1f}x | {extra} |")
+    print("\nanalysis_node CPU share by thread (main: executor, callbacks, analysis; other Python: the MCAP "
+          "writer and the classifier; DDS: the middleware's):")
+    for name, r in rows:
+        print(f"  {name}: " + ", ".join(f"{k} {v:.3f}" for k, v in r["threads"].items()))
 
 
 if __name__ == "__main__":
