@@ -130,6 +130,17 @@ def backlash_g(x, b):
 
 
 @_inline
+def _shaft_coupling(u, v, minv, body_offset, planets, shaft, acc, row):
+    """The shafts' forces (carrier n to sun n + 1) added to acc[row]; rhs and rhs_frozen share them."""
+    for j in range(body_offset.shape[0] - 1):
+        cb = body_offset[j] + planets[j] + 1
+        sb = body_offset[j + 1]
+        f = shaft[j, 0] * (u[cb] - u[sb]) + shaft[j, 1] * (v[cb] - v[sb])
+        acc[row, cb] -= minv[cb] * f
+        acc[row, sb] += minv[sb] * f
+
+
+@_inline
 def rhs(u, v, ex, point, mesh, b, minv, acc0, body_offset, planets, mesh_offset, shaft, acc, row):
     """Accelerations d2ubar/dtau2 into acc[row] with g(x) evaluated, as plain RK4 does (the rigid mode is
     already out of acc0). The located scheme uses rhs_frozen."""
@@ -158,12 +169,7 @@ def rhs(u, v, ex, point, mesh, b, minv, acc0, body_offset, planets, mesh_offset,
             acc[row, p] = acc0[p] + minv[p] * (fs - fr)
         acc[row, sb] = acc0[sb] - minv[sb] * fsum_s
         acc[row, cb] = acc0[cb] + minv[cb] * fsum_c
-    for j in range(nst - 1):
-        cb = body_offset[j] + planets[j] + 1
-        sb = body_offset[j + 1]
-        f = shaft[j, 0] * (u[cb] - u[sb]) + shaft[j, 1] * (v[cb] - v[sb])
-        acc[row, cb] -= minv[cb] * f
-        acc[row, sb] += minv[sb] * f
+    _shaft_coupling(u, v, minv, body_offset, planets, shaft, acc, row)
 
 
 # frozen-mode force table pre[point, quantity, mesh]: force = K (A u) + Z (A v) - C
@@ -211,12 +217,7 @@ def rhs_frozen(u, v, pre, point, minv, acc0, body_offset, planets, mesh_offset, 
             acc[row, p] = acc0[p] + minv[p] * (fs - fr)
         acc[row, sb] = acc0[sb] - minv[sb] * fsum_s
         acc[row, cb] = acc0[cb] + minv[cb] * fsum_c
-    for j in range(nst - 1):
-        cb = body_offset[j] + planets[j] + 1
-        sb = body_offset[j + 1]
-        f = shaft[j, 0] * (u[cb] - u[sb]) + shaft[j, 1] * (v[cb] - v[sb])
-        acc[row, cb] -= minv[cb] * f
-        acc[row, sb] += minv[sb] * f
+    _shaft_coupling(u, v, minv, body_offset, planets, shaft, acc, row)
 
 
 @_inline
@@ -287,13 +288,6 @@ def rk4(h, u, v, ex, mesh, locate, b, minv, acc0, body_offset, planets, mesh_off
     for j in range(n):
         w[8, j] = u[j] + h6 * (v[j] + 2.0 * w[6, j] + 2.0 * w[7, j] + w[5, j])
         w[9, j] = v[j] + h6 * (w[0, j] + 2.0 * w[1, j] + 2.0 * w[2, j] + w[3, j])
-
-
-@_inline
-def _hermite(x0, d0, x1, d1, h, t):
-    t2 = t * t
-    t3 = t2 * t
-    return (2 * t3 - 3 * t2 + 1) * x0 + (t3 - 2 * t2 + t) * h * d0 + (-2 * t3 + 3 * t2) * x1 + (t3 - t2) * h * d1
 
 
 @_inline
