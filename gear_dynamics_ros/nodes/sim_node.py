@@ -64,7 +64,7 @@ from ..model.parameters import (
 )
 from ..sensor.accelerometer import AccelerometerSpec
 from ..sensor.chain import SensorChain
-from ..solver.stepper import MeshStepper, SampleBlock
+from ..solver.stepper import MeshStepper
 from . import messages
 from .descriptors import TYPE_NAMES, descriptor
 from .spin import QUIET_PUBLISHER, run_until_signal
@@ -310,11 +310,7 @@ class SimNode(Node):
     def _publish_sensor(self, block, keep: int) -> None:
         """The physical outputs of the batch's first ``keep`` samples (same sample times as the stream)."""
         if keep < len(block):
-            block = SampleBlock(block.tau[:keep], block.x[:keep], block.xdot[:keep], block.poincare_tau,
-                                block.poincare_x, block.poincare_xdot, phase=block.phase[:keep],
-                                turns=block.turns[:keep],
-                                cos_phase=None if block.cos_phase is None else block.cos_phase[:keep],
-                                sin_phase=None if block.sin_phase is None else block.sin_phase[:keep])
+            block = block.head(keep)
         out = self._sensor.process(block)
         pubs = self._sensor_pubs
         pubs["mesh_physical"].publish(messages.serialize_table(out.physical_rows))  # t, forces, displacements

@@ -48,6 +48,14 @@ class SampleBlock:
     def __len__(self) -> int:
         return len(self.tau)
 
+    def head(self, n: int) -> SampleBlock:
+        """The block's first n samples, with every per-sample field cut alike (the events as they are)."""
+        cut = {name: None if value is None else value[:n]
+               for name, value in (("phase", self.phase), ("turns", self.turns), ("cos_phase", self.cos_phase),
+                                   ("sin_phase", self.sin_phase))}
+        return SampleBlock(self.tau[:n], self.x[:n], self.xdot[:n], self.poincare_tau, self.poincare_x,
+                           self.poincare_xdot, self.diverged, **cut)
+
 
 @dataclass
 class StepperStats:
