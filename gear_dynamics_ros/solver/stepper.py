@@ -379,9 +379,8 @@ class MeshStepper:
         # No per-call clean-up of the rigid velocity: A^T f has no rigid component, so
         # only round-off can put one there, and touching the state here would make
         # the result depend on how a run is split into calls.
-        block = SampleBlock(out_tau[:done], out_x[:done], out_xd[:done], ev_tau[:n_ev], ev_x[:n_ev], ev_xd[:n_ev],
-                            phase=out_phase[:done], turns=out_turns[:done], cos_phase=out_cs[0, :done],
-                            sin_phase=out_cs[1, :done])
+        block = SampleBlock(out_tau, out_x, out_xd, ev_tau[:n_ev], ev_x[:n_ev], ev_xd[:n_ev], phase=out_phase,
+                            turns=out_turns, cos_phase=out_cs[0], sin_phase=out_cs[1]).head(done)
         block.diverged = status == kernel.STATUS_DIVERGED
         if status == kernel.STATUS_EVENT_OVERFLOW:  # cannot happen with max_ev above; fail loudly if it does
             raise RuntimeError("Poincare event buffer overflow")
