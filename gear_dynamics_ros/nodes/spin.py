@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ..model.parameters import ParameterError
+from .executor import DirectExecutor
 
 #: By default rclpy gives every publisher and subscription two event handlers (warnings on an
 #: incompatible QoS or type), and the executor walks every handler on every wake: at 100 batches
@@ -63,7 +64,7 @@ def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[s
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = make_node()
-        executor = SingleThreadedExecutor()
+        executor = DirectExecutor()
         executor.add_node(node)
         while stop["signal"] is None and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)

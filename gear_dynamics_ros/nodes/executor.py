@@ -1,0 +1,150 @@
+"""DirectExecutor: a single-threaded rclpy executor that serves everything one wait found in one pass.
+
+rclpy's SingleThreadedExecutor, for every callback, rebuilds its wait set through a
+context manager per entity, creates a timer for a timed wait, wraps the callback in a
+Task and wakes itself twice (so the next wait returns at once and rebuilds again). With
+a 127 kB batch and a Poincare message every 10 ms, and the sensor topics when
+recording, that bookkeeping was most of the analysis node's CPU (measured by
+bench/bench_recording.py and tests/nodes/test_executor.py's comparison).
+
+This executor keeps the wait set between passes (rebuilt only when the number of
+entities changes), waits once, then runs every ready timer, subscription (taking what
+is queued, up to ``max_per_subscription`` messages), guard condition, service and
+waitable directly in the calling thread. What it leaves out, on purpose:
+
+- coroutine callbacks, tasks (``create_task``) and service clients: a node that has
+  any is served by rclpy's own SingleThreadedExecutor code for that pass, so nothing
+  is lost, only the speed;
+- callback groups: everything runs in this one thread, one callback at a time, which
+  is what both kinds of group allow.
+
+The package's nodes (sim_node, analysis_node) run on it; tests drive them over DDS
+from other processes, so every kind of entity they have (timers, raw and typed
+subscriptions, parameter services, guard conditions, QoS event handlers) is
+exercised on it.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.subscription import Subscription
+
+#: rclpy's own constant (rclpy.executors.timeout_sec_to_nsec): wait without limit
+_FOREVER = -1
+
+
+def _run_to_end(coroutine) -> None:
+    """Run a coroutine that never suspends (a waitable's execute); refuse one that does."""
+    try:
+        coroutine.send(None)
+    except StopIteration:
+        return
+    coroutine.close()
+    raise RuntimeError("DirectExecutor: a waitable's execute() awaited something; use SingleThreadedExecutor")
+
+
+class DirectExecutor(SingleThreadedExecutor):
+    """SingleThreadedExecutor's interface, with each wake served in one direct pass (see the module)."""
+
+    def __init__(self, *, context=None, max_per_subscription: int = 8) -> None:
+        super().__init__(context=context)
+        if max_per_subscription < 1:
+            raise ValueError(f"max_per_subscription = {max_per_subscription!r}: allowed: an integer >= 1")
+        self._max_take = max_per_subscription
+        self._wait_set = None
+        self._wait_counts: tuple[int, ...] | None = None
+        self.passes = 0  # waits done (for benchmarks)
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        nodes = self.get_nodes()
+        if self._tasks or any(n._clients for n in nodes):  # noqa: SLF001 - see the module: rclpy's path
+            super().spin_once(timeout_sec)
+            return
+        if self._is_shutdown:
+            return
+        subs = [s for n in nodes for s in n.subscriptions]
+        timers = [t for n in nodes for t in n.timers]
+        guards = [g for n in nodes for g in n.guards]
+        services = [s for n in nodes for s in n.services]
+        waitables = [w for n in nodes for w in n.waitables]
+        events = 0
+        for w in waitables:
+            events += w.get_num_entities().num_events
+        counts = (len(subs), len(guards) + 2, len(timers), 0, len(services), events)
+        if counts != self._wait_counts:
+            self._wait_set = _rclpy.WaitSet(*counts, self._context.handle)
+            self._wait_counts = counts
+        ws = self._wait_set
+        ws.clear_entities()
+        for s in subs:
+            ws.add_subscription(s.handle)
+        for g in guards:
+            ws.add_guard_condition(g.handle)
+        ws.add_guard_condition(self._guard.handle)
+        ws.add_guard_condition(self._sigint_gc.handle)
+        for t in timers:
+            ws.add_timer(t.handle)
+        for s in services:
+            ws.add_service(s.handle)
+        for w in waitables:
+            w.add_to_wait_set(ws)
+        ws.wait(_FOREVER if timeout_sec is None or timeout_sec < 0 else int(timeout_sec * 1e9))
+        self.passes += 1
+        if self._is_shutdown:
+            return
+        if not self._context.ok():
+            raise ExternalShutdownException()
+
+        # a callback may destroy an entity that is still in this pass's lists: it is skipped
+        ready = ws.get_ready_entities("timer")
+        for t in timers:
+            try:
+                if t.handle.pointer in ready and t.handle.is_timer_ready():
+                    t.handle.call_timer()
+                    t.callback()
+            except InvalidHandle:
+                pass
+        ready = ws.get_ready_entities("subscription")
+        for s in subs:
+            try:
+                if s.handle.pointer in ready:
+                    self._take(s)
+            except InvalidHandle:
+                pass
+        ready = ws.get_ready_entities("guard_condition")
+        for g in guards:
+            try:
+                if g.handle.pointer in ready and g.callback is not None:
+                    g.callback()
+            except InvalidHandle:
+                pass
+        ready = ws.get_ready_entities("service")
+        for s in services:
+            try:
+                if s.handle.pointer in ready:
+                    request, header = s.handle.service_take_request(s.srv_type.Request)
+                    if header is not None:
+                        s.send_response(s.callback(request, s.srv_type.Response()), header)
+            except InvalidHandle:
+                pass
+        for w in waitables:
+            try:
+                if w.is_ready(ws):
+                    _run_to_end(w.execute(w.take_data()))
+            except InvalidHandle:
+                pass
+
+    def _take(self, sub: Subscription) -> None:
+        """Up to max_per_subscription queued messages of one subscription, each to its callback."""
+        message_only = sub._callback_type is Subscription.CallbackType.MessageOnly  # noqa: SLF001
+        for _ in range(self._max_take):
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            result = sub.callback(taken[0]) if message_only else sub.callback(*taken)
+            if inspect.iscoroutine(result):
+                _run_to_end(result)
