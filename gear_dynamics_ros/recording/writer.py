@@ -44,12 +44,10 @@ from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
     Header,
-    Message,
     MessageIndex,
     Schema,
     Statistics,
@@ -88,22 +86,56 @@ ZSTD_LEVEL = 1
 _zstd_compressors: dict[int, object] = {}
 
 
+def _zstd_compressor() -> Any:
+    """This thread's ZstdCompressor (they are not shared across threads)."""
+    import zstandard
+
+    key = threading.get_ident()
+    comp = _zstd_compressors.get(key)
+    if comp is None:
+        comp = _zstd_compressors[key] = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+    return comp
+
+
 def _compress(kind: str, data: bytes) -> bytes:
     if kind == "zstd":
-        import threading
-
-        import zstandard
-
-        key = threading.get_ident()  # ZstdCompressor objects are not shared across threads
-        comp = _zstd_compressors.get(key)
-        if comp is None:
-            comp = _zstd_compressors[key] = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
-        return comp.compress(data)
+        return _zstd_compressor().compress(data)
     if kind == "lz4":
         import lz4.frame
 
         return lz4.frame.compress(data)
     return data
+
+
+#: a Message record's fixed part: opcode, record length, channel id, sequence, log time, publish time
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+#: a Chunk record's fixed part: opcode, record length, message start and end time, uncompressed size and CRC
+_CHUNK_HEAD = struct.Struct("<BQQQQI")
+_IOV_MAX = min(os.sysconf("SC_IOV_MAX") if hasattr(os, "sysconf") else 1024, 1024)
+
+
+class _ChunkRecords:
+    """The open chunk's records as a list of byte strings. A message's CDR bytes are kept as received,
+    not copied into a growing buffer: they are joined once for compression and written as they are
+    (os.writev) without it. The layouts are the MCAP specification's; the mcap library reads them back
+    in the tests."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.count = 0  # bytes of records so far (the next record's offset in the chunk)
+
+    def add_record(self, record: Any) -> None:
+        builder = RecordBuilder()
+        record.write(builder)
+        data = builder.end()
+        self.parts.append(data)
+        self.count += len(data)
+
+    def add_message(self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes) -> None:
+        self.parts.append(_MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence, log_time,
+                                             publish_time))
+        self.parts.append(data)
+        self.count += _MESSAGE_HEAD.size + len(data)
 
 
 class _McapFile:
@@ -142,7 +174,7 @@ class _McapFile:
             raise
 
     def _reset_chunk(self) -> None:
-        self._chunk = RecordBuilder()
+        self._chunk = _ChunkRecords()
         self._chunk_index: dict[int, list[tuple[int, int]]] = {}
         self.pending_messages = 0
         self._chunk_start = 0
@@ -167,7 +199,7 @@ class _McapFile:
         schema = Schema(id=len(self.schemas) + 1, data=data, encoding=SCHEMA_ENCODING, name=name)
         self.schemas[schema.id] = schema
         self.schema_ids[name] = schema.id
-        schema.write(self._chunk)
+        self._chunk.add_record(schema)
         return schema.id
 
     def add_channel(self, topic: str, schema_id: int, metadata: dict[str, str]) -> int:
@@ -175,13 +207,12 @@ class _McapFile:
                           metadata=dict(metadata), schema_id=schema_id)
         self.channels[channel.id] = channel
         self.channel_ids[topic] = channel.id
-        channel.write(self._chunk)
+        self._chunk.add_record(channel)
         return channel.id
 
     def add_message(self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes) -> None:
         offset = self._chunk.count
-        Message(channel_id=channel_id, log_time=log_time, data=data, publish_time=publish_time,
-                sequence=sequence).write(self._chunk)
+        self._chunk.add_message(channel_id, sequence, log_time, publish_time, data)
         self._chunk_index.setdefault(channel_id, []).append((log_time, offset))
         if self.pending_messages == 0:
             self._chunk_start = self._chunk_end = log_time
@@ -201,11 +232,28 @@ class _McapFile:
             self.size += n
             view = view[n:]
 
-    def _append_or_cut(self, data: bytes) -> None:
-        """Append data; if that fails, cut the file back to where it was and re-raise."""
+    def _append_parts(self, parts: list[bytes]) -> None:
+        """Append byte strings in order, as few system calls as os.writev allows."""
+        views = [memoryview(p) for p in parts if len(p)]
+        first = 0
+        while first < len(views):
+            n = os.writev(self._fd, views[first:first + _IOV_MAX])
+            self.size += n
+            while first < len(views) and n >= len(views[first]):
+                n -= len(views[first])
+                first += 1
+            if n:
+                views[first] = views[first][n:]
+
+    def _append_or_cut(self, data: bytes | list[bytes]) -> None:
+        """Append data (bytes, or a list of them); if that fails, cut the file back to where it was and
+        re-raise."""
         good = self.size
         try:
-            self._append(data)
+            if isinstance(data, list):
+                self._append_parts(data)
+            else:
+                self._append(data)
         except OSError:
             try:
                 os.ftruncate(self._fd, good)
@@ -223,29 +271,41 @@ class _McapFile:
         """
         if self.pending_messages == 0:
             return
-        raw = self._chunk.end()
-        data = _compress(self.compression, raw)
-        chunk = Chunk(compression="" if self.compression == "none" else self.compression, data=data,
-                      message_end_time=self._chunk_end, message_start_time=self._chunk_start,
-                      uncompressed_crc=zlib.crc32(raw), uncompressed_size=len(raw))
-        out = RecordBuilder()
-        chunk.write(out)
-        chunk_length = out.count
+        raw_size = self._chunk.count
+        if self.compression == "none":
+            crc = 0
+            for part in self._chunk.parts:
+                crc = zlib.crc32(part, crc)
+            payload = self._chunk.parts
+            payload_size = raw_size
+        else:
+            raw = b"".join(self._chunk.parts)
+            crc = zlib.crc32(raw)
+            payload = [_compress(self.compression, raw)]
+            payload_size = len(payload[0])
+            del raw
+        compression = b"" if self.compression == "none" else self.compression.encode()
+        head_rest = struct.pack("<I", len(compression)) + compression + struct.pack("<Q", payload_size)
+        record_length = _CHUNK_HEAD.size - 9 + len(head_rest) + payload_size
+        head = _CHUNK_HEAD.pack(Opcode.CHUNK, record_length, self._chunk_start, self._chunk_end, raw_size,
+                                crc) + head_rest
+        chunk_length = 9 + record_length
         start = self.size
+        out = RecordBuilder()
         offsets: dict[int, int] = {}
         counts: dict[int, int] = {}
         for channel_id, records in self._chunk_index.items():
-            offsets[channel_id] = start + out.count
+            offsets[channel_id] = start + chunk_length + out.count
             counts[channel_id] = len(records)
             MessageIndex(channel_id=channel_id, records=records).write(out)
         index = ChunkIndex(message_start_time=self._chunk_start, message_end_time=self._chunk_end,
                            chunk_start_offset=start, chunk_length=chunk_length, message_index_offsets=offsets,
-                           message_index_length=out.count - chunk_length, compression=chunk.compression,
-                           compressed_size=len(data), uncompressed_size=len(raw))
+                           message_index_length=out.count, compression=compression.decode(),
+                           compressed_size=payload_size, uncompressed_size=raw_size)
         n = self.pending_messages
         chunk_start, chunk_end = self._chunk_start, self._chunk_end
         self._reset_chunk()
-        self._append_or_cut(out.end())
+        self._append_or_cut([head, *payload, out.end()])
         # on disk: count it
         self._chunk_indexes.append(index)
         if self.message_count == 0:
@@ -256,8 +316,8 @@ class _McapFile:
         self.message_count += n
         for channel_id, count in counts.items():
             self._channel_counts[channel_id] = self._channel_counts.get(channel_id, 0) + count
-        self._raw_bytes += len(raw)
-        self._compressed_bytes += len(data)
+        self._raw_bytes += raw_size
+        self._compressed_bytes += payload_size
 
     def discard_chunk(self) -> None:
         self._reset_chunk()
