@@ -294,32 +294,33 @@ class AnalysisNode(Node):
         """A serialized (raw) subscription whose bytes are recorded as received, then analysed (if handler)."""
         name = self.resolve_topic_name(topic)
         self._record_topics[name] = (_type_name(msg_type), offered)
-        return self.create_subscription(msg_type, topic, self._receiver(name, msg_type, handler), qos, raw=True,
-                                        event_callbacks=QUIET_SUBSCRIPTION)
+        return self.create_subscription(msg_type, topic, self._receiver(name, msg_type, handler, topic in CDR_TOPICS),
+                                        qos, raw=True, event_callbacks=QUIET_SUBSCRIPTION)
 
-    def _receiver(self, name: str, msg_type: type, handler):
-        """The raw callback of a topic: record the bytes as received, then deserialize once for the analysis."""
+    def _receiver(self, name: str, msg_type: type, handler, cdr: bool):
+        """The raw callback of a topic: record the bytes as received, then give the analysis the bytes
+        themselves (cdr) or the message deserialized once."""
 
         def receive(data: bytes, info: dict) -> None:
             start = time.perf_counter()
             self._record(name, data, info)
             if handler is not None:
                 try:
-                    handler(deserialize_message(data, msg_type))
+                    handler(data if cdr else deserialize_message(data, msg_type))
                 except ValueError as err:  # a message of an unexpected layout: report, go on
                     self._stream_error = f"{name}: {err}"
             self._busy_s += time.perf_counter() - start
 
         return receive
 
-    def _on_batch(self, msg: Float64MultiArray) -> None:
-        t, x, _ = messages.decode_batch(msg)
+    def _on_batch(self, data: bytes) -> None:
+        t, x, _ = _table(data, messages.decode_batch_cdr, messages.decode_batch)
         gap = self._analysis.add_batch(t, x)
         if gap:
             self.get_logger().warn(f"mesh_displacement: gap at {gap} ({self._analysis.gaps} in all); windows restart")
 
-    def _on_poincare(self, msg: Float64MultiArray) -> None:
-        t, _, x, _ = messages.decode_poincare(msg)
+    def _on_poincare(self, data: bytes) -> None:
+        t, _, x, _ = _table(data, messages.decode_poincare_cdr, messages.decode_poincare)
         self._analysis.add_events(t, x)
 
     def _on_description(self, msg: String) -> None:
@@ -738,6 +739,19 @@ class AnalysisNode(Node):
             level = DiagnosticStatus.ERROR if (a.channel_error or self._stream_error) else DiagnosticStatus.STALE
         message = waiting or f"{a.state}; {a.gaps} gaps, {a.resets} window restarts"
         return self._status("stream", level, message, values)
+
+
+#: the high-rate topics, read straight from their CDR bytes (messages.rows_from_cdr) without a message object
+CDR_TOPICS = ("mesh_displacement", "poincare")
+
+
+def _table(data: bytes, from_cdr, from_message):
+    """A table read from CDR bytes; bytes that reader refuses (big-endian CDR, say) go through rclpy's
+    deserialization, whose decoder raises the ValueError that names a wrong layout."""
+    try:
+        return from_cdr(data)
+    except ValueError:
+        return from_message(deserialize_message(data, Float64MultiArray))
 
 
 def _type_name(msg_type: type) -> str:

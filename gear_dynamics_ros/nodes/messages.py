@@ -172,31 +172,85 @@ def pack_poincare(t: np.ndarray, tau: np.ndarray, x: np.ndarray, xdot: np.ndarra
     return _pack(np.column_stack((t, tau, x, xdot)), EVENTS_LABEL)
 
 
-def _unpack(msg: Float64MultiArray, row_label: str) -> np.ndarray:
-    dims = msg.layout.dim
-    if len(dims) != 2 or dims[0].label != row_label or dims[1].label != CHANNELS_LABEL:
-        seen = [(d.label, d.size) for d in dims]
-        raise ValueError(f"layout {seen}: expected [({row_label!r}, n), ({CHANNELS_LABEL!r}, c)]")
-    n, c = dims[0].size, dims[1].size
-    data = np.frombuffer(msg.data, dtype=np.float64)  # no copy
-    offset = msg.layout.data_offset
+def _rows(dims: list[tuple[str, int]], offset: int, data: np.ndarray, row_label: str) -> np.ndarray:
+    if len(dims) != 2 or dims[0][0] != row_label or dims[1][0] != CHANNELS_LABEL:
+        raise ValueError(f"layout {dims}: expected [({row_label!r}, n), ({CHANNELS_LABEL!r}, c)]")
+    n, c = dims[0][1], dims[1][1]
     if len(data) < offset + n * c:
         raise ValueError(f"data has {len(data)} values; the layout needs {offset + n * c}")
     return data[offset : offset + n * c].reshape(n, c)
 
 
-def decode_batch(msg: Float64MultiArray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t in s (n,), xbar (n, coordinates), dxbar/dtau (n, coordinates)) of a ``mesh_displacement`` message."""
-    rows = _unpack(msg, SAMPLES_LABEL)
+def _unpack(msg: Float64MultiArray, row_label: str) -> np.ndarray:
+    dims = [(d.label, d.size) for d in msg.layout.dim]
+    return _rows(dims, msg.layout.data_offset, np.frombuffer(msg.data, dtype=np.float64), row_label)  # no copy
+
+
+_CDR_LE = b"\x00\x01"  # encapsulation of little-endian plain CDR, what rmw_fastrtps writes here
+_U32 = struct.Struct("<I")
+
+
+def rows_from_cdr(data: bytes, row_label: str = SAMPLES_LABEL) -> np.ndarray:
+    """The (rows, columns) table of a serialized Float64MultiArray, read straight from its CDR bytes (a
+    read-only view, no copy): the analysis node's path for the 100 batches a second, without building a
+    message object. Same checks as decoding the message; ValueError for bytes that are not such a table
+    (big-endian CDR included, which rclpy's deserialization handles instead)."""
+    try:
+        if data[:2] != _CDR_LE:
+            raise ValueError(f"CDR encapsulation {bytes(data[:2]).hex()}: expected little-endian (0001)")
+        pos = 4  # alignment counts from here
+        (count,) = _U32.unpack_from(data, pos)
+        pos += 4
+        if count > 64:
+            raise ValueError(f"{count} dimensions")
+        dims = []
+        for _ in range(count):
+            (length,) = _U32.unpack_from(data, pos)
+            label = bytes(data[pos + 4 : pos + 3 + length]).decode()  # without the terminating NUL
+            pos += 4 + length
+            pos += -(pos - 4) % 4
+            size, _stride = struct.unpack_from("<II", data, pos)
+            pos += 8
+            dims.append((label, size))
+        offset, n = struct.unpack_from("<II", data, pos)
+        pos += 8
+        pos += -(pos - 4) % 8
+        if pos + 8 * n > len(data):
+            raise ValueError(f"{n} values announced, {len(data) - pos} bytes left")
+        values = np.frombuffer(data, dtype="<f8", count=n, offset=pos)
+    except (struct.error, UnicodeDecodeError) as err:
+        raise ValueError(f"not a serialized Float64MultiArray: {err}") from None
+    return _rows(dims, offset, values, row_label)
+
+
+def _samples(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     nc = (rows.shape[1] - 1) // 2
     return rows[:, 0], rows[:, 1 : 1 + nc], rows[:, 1 + nc :]
 
 
-def decode_poincare(msg: Float64MultiArray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(t in s, tau, xbar, dxbar/dtau) of a ``poincare`` message, one row per event."""
-    rows = _unpack(msg, EVENTS_LABEL)
+def _events(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     nc = (rows.shape[1] - 2) // 2
     return rows[:, 0], rows[:, 1], rows[:, 2 : 2 + nc], rows[:, 2 + nc :]
+
+
+def decode_batch(msg: Float64MultiArray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t in s (n,), xbar (n, coordinates), dxbar/dtau (n, coordinates)) of a ``mesh_displacement`` message."""
+    return _samples(_unpack(msg, SAMPLES_LABEL))
+
+
+def decode_batch_cdr(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """decode_batch of a serialized ``mesh_displacement`` message (rows_from_cdr)."""
+    return _samples(rows_from_cdr(data, SAMPLES_LABEL))
+
+
+def decode_poincare(msg: Float64MultiArray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t in s, tau, xbar, dxbar/dtau) of a ``poincare`` message, one row per event."""
+    return _events(_unpack(msg, EVENTS_LABEL))
+
+
+def decode_poincare_cdr(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """decode_poincare of a serialized ``poincare`` message (rows_from_cdr)."""
+    return _events(rows_from_cdr(data, EVENTS_LABEL))
 
 
 def stream_description(

@@ -59,6 +59,45 @@ def test_directly_serialized_tables_are_the_messages_rclpy_would_serialize(rows,
     assert messages.direct_serialization_matches()  # so the bytes above are the directly built ones
 
 
+@pytest.mark.parametrize("rows, columns", [(7, 31), (0, 31), (1, 1), (512, 31), (3, 32)])
+def test_tables_read_from_cdr_bytes_equal_the_deserialized_messages(rows, columns):
+    """The analysis node reads mesh_displacement and poincare straight from their bytes
+    (messages.rows_from_cdr); on rclpy's own serialization, for every shape, label length and data
+    offset (CDR alignment depends on all three), that must give the table rclpy's deserialization gives."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+    from gear_dynamics_ros.nodes import messages
+
+    table = np.random.default_rng(rows + 1).normal(size=(rows, columns))
+    for row_label in (messages.SAMPLES_LABEL, messages.EVENTS_LABEL, "s", "abcd"):
+        for offset in (0, 1, 3):
+            layout = MultiArrayLayout(dim=[MultiArrayDimension(label=row_label, size=rows, stride=rows * columns),
+                                           MultiArrayDimension(label=messages.CHANNELS_LABEL, size=columns,
+                                                               stride=columns)], data_offset=offset)
+            msg = Float64MultiArray(layout=layout, data=np.concatenate((np.full(offset, 9.0), table.ravel())))
+            data = serialize_message(msg)
+            expected = messages._rows([(row_label, rows), (messages.CHANNELS_LABEL, columns)], offset,
+                                      np.frombuffer(deserialize_message(data, Float64MultiArray).data), row_label)
+            np.testing.assert_array_equal(messages.rows_from_cdr(data, row_label), expected)
+            np.testing.assert_array_equal(expected, table)
+            with pytest.raises(ValueError, match="expected"):  # the other label
+                messages.rows_from_cdr(data, "other")
+            for cut in (3, 9, len(data) - 8):  # truncated bytes: refused, never a wrong table
+                if 0 < cut < len(data) and rows * columns:
+                    with pytest.raises(ValueError):
+                        messages.rows_from_cdr(data[:cut], row_label)
+    t, x, xd = table[:, 0], np.ones((rows, 15)), np.zeros((rows, 15))
+    for got, want in zip(messages.decode_batch_cdr(messages.serialize_samples(t, x, xd)), (t, x, xd), strict=True):
+        np.testing.assert_array_equal(got, want)
+    ev = messages.decode_poincare_cdr(serialize_message(messages.pack_poincare(t, 2 * t, x, xd)))
+    for got, want in zip(ev, (t, 2 * t, x, xd), strict=True):
+        np.testing.assert_array_equal(got, want)
+    big_endian = b"\x00\x00" + serialize_message(messages.pack_samples(t, x, xd))[2:]
+    with pytest.raises(ValueError, match="little-endian"):
+        messages.rows_from_cdr(big_endian)
+
+
 @pytest.fixture
 def node(tmp_path, monkeypatch):
     import rclpy
