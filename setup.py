@@ -26,6 +26,7 @@ setup(
             "sim_node = gear_dynamics_ros.nodes.sim_node:main",
             "replay = gear_dynamics_ros.nodes.replay:main",
             "analysis_node = gear_dynamics_ros.nodes.analysis_node:main",
+            "recorder_node = gear_dynamics_ros.nodes.recorder_node:main",
         ],
     },
 )

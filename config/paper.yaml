@@ -74,7 +74,7 @@ sim_node:
                                              # step (dimensionless; 0 cuts at every change: smoothest map, slower)
     transient_periods: 800                   # stage-1 mesh periods integrated before recording
 
-# analysis_node: rolling spectra, motion classification and MCAP recording of sim_node's stream.
+# analysis_node: rolling spectra and motion classification of sim_node's stream.
 analysis_node:
   ros__parameters:
     # ---- rolling spectra (Welch, Hann window, constant detrend) ----
@@ -89,7 +89,17 @@ analysis_node:
     classify_channel: "x_r1p1"       # channel whose section is classified
     classify_rate: 1.0               # verdicts per s of wall clock, Hz
     settle_s: 0.05                   # s of simulated time discarded after an operating-point change
-    # ---- MCAP recording of the topics, the inputs and /diagnostics ----
+    # ---- MCAP recording here, in this process (recorder_node below records in its own by default) ----
+    record: false                    # true: this node records too (changeable at runtime)
+    record_dir: "./recordings"       # directory of the .mcap files (created if missing)
+    record_split_size_mb: 0.0        # new file after this many MB (10^6 bytes); 0 = no split
+    record_split_duration_s: 0.0     # new file after this many s; 0 = no split
+    record_compression: "zstd"       # chunk compression: "zstd" or "none"
+
+# recorder_node: MCAP recording of the topics, the inputs and /diagnostics, in a process of its own
+# (so that the recording costs the analysis node nothing). Same keys as analysis_node's.
+recorder_node:
+  ros__parameters:
     record: true                     # false: no recording (changeable at runtime)
     record_dir: "./recordings"       # directory of the .mcap files (created if missing)
     record_split_size_mb: 0.0        # new file after this many MB (10^6 bytes); 0 = no split

@@ -1,4 +1,4 @@
-"""Start sim_node and analysis_node with one parameter file.
+"""Start sim_node, analysis_node and recorder_node with one parameter file.
 
     ros2 launch gear_dynamics_ros gear_dynamics.launch.py [params_file:=/path/to.yaml] [record:=true]
 
@@ -21,11 +21,13 @@ def generate_launch_description():
     record = ParameterValue(LaunchConfiguration("record"), value_type=bool)
     return LaunchDescription([
         DeclareLaunchArgument("params_file", default_value=default_params,
-                              description="ROS 2 parameter file with sim_node and analysis_node blocks"),
+                              description="ROS 2 parameter file with sim_node, analysis_node and recorder_node blocks"),
         DeclareLaunchArgument("record", default_value="true",
-                              description="analysis_node records the topics to MCAP (overrides the file's record)"),
+                              description="recorder_node records the topics to MCAP (overrides the file's record)"),
         Node(package="gear_dynamics_ros", executable="sim_node", name="sim_node", output="screen",
              parameters=[params_file]),
         Node(package="gear_dynamics_ros", executable="analysis_node", name="analysis_node", output="screen",
+             parameters=[params_file, {"record": False}]),
+        Node(package="gear_dynamics_ros", executable="recorder_node", name="recorder_node", output="screen",
              parameters=[params_file, {"record": record}]),
     ])

@@ -28,9 +28,7 @@ from __future__ import annotations
 
 import json
 import math
-import queue
 import sys
-import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
@@ -44,7 +42,7 @@ from rcl_interfaces.msg import (
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
@@ -63,13 +61,22 @@ from ..analysis.rolling import (
 from ..model.parameters import ParameterError
 from . import messages
 from .descriptors import TYPE_NAMES, descriptor
+from .mcap_recording import (
+    DATA_QOS,
+    DEFAULT_QOS,
+    IN_DATA_QOS,
+    LATCHED_QOS,
+    RECORD_PARAMETERS,
+    RECORD_RETRY_S,
+    McapRecording,
+    allowed_text,
+    check_value,
+)
+from .mcap_recording import type_name as _type_name
 from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
 
 NODE_NAME = "analysis_node"
 DIAGNOSTICS_PERIOD_S = 1.0
-RECORD_RETRY_S = 10.0
-#: messages waiting for the writer thread beyond this many bytes are dropped (and reported)
-RECORD_BACKLOG_BYTES = 64 * 1024 * 1024
 SPECTRUM_ROWS_LABEL = "bins"
 FREQUENCY_COLUMN = "frequency_hz"
 SIM_STATUS = "sim_node: simulation"
@@ -79,23 +86,9 @@ SIM_STATUS = "sim_node: simulation"
 NODE_PARAMETERS: dict[str, tuple[Any, str, str, str, float | None, float | None, bool]] = {
     "spectrum_rate": (2.0, "float", "Hz", "spectra published per second of wall clock", 0.1, 50.0, True),
     "classify_rate": (1.0, "float", "Hz", "motion verdicts per second of wall clock", 0.1, 20.0, True),
-    "record": (True, "bool", "", "record the package's topics, the inputs and /diagnostics to MCAP",
-               None, None, True),
-    "record_dir": ("./recordings", "str", "", "directory of the MCAP files (created if missing)", None, None, False),
-    "record_split_size_mb": (0.0, "float", "MB", "start a new file after this many MB (10^6 bytes); 0 = never",
-                             0.0, 1e6, False),
-    "record_split_duration_s": (0.0, "float", "s", "start a new file after this much wall time; 0 = never",
-                                0.0, 1e6, False),
-    "record_compression": ("zstd", "str", "", "chunk compression of the MCAP files: 'zstd' or 'none'",
-                           None, None, False),
+    **RECORD_PARAMETERS,
 }
-COMPRESSIONS = ("zstd", "none")
 
-#: what sim_node offers (its README): the QoS written as offered_qos_profiles
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DEFAULT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 # ---------------------------------------------------------------------- the spectrum message
@@ -139,60 +132,14 @@ def decode_spectrum(msg: Float64MultiArray) -> tuple[list[str], np.ndarray]:
 
 
 def _node_allowed(name: str) -> str:
-    _default, kind, unit, _, low, high, _ = NODE_PARAMETERS[name]
-    if kind == "bool":
-        return "true or false"
-    if name == "record_compression":
-        return " or ".join(repr(c) for c in COMPRESSIONS)
-    if kind == "str":
-        return "a directory path"
-    return f"a float in [{low:g}, {high:g}] {unit}".rstrip()
+    return allowed_text(name, NODE_PARAMETERS[name])
 
 
 def _clean(value: float) -> str:
     return repr(float(value)) if math.isfinite(value) else "nan"
 
 
-class _BackgroundWriter:
-    """Feeds a (thread-safe) McapRecorder from its own thread: compression and disk writes do not hold up the
-    callbacks (zstd and os.write release the GIL). Order is kept; the backlog is bounded by bytes."""
-
-    def __init__(self, recorder: Any, max_bytes: int = RECORD_BACKLOG_BYTES) -> None:
-        self.recorder = recorder
-        self._max = max_bytes
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._lock = threading.Lock()
-        self.backlog_bytes = 0
-        self.dropped = 0  # refused here because the backlog was full
-        self.error: str | None = None  # an exception from write() (the recorder itself never raises for I/O)
-        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
-        self._thread.start()
-
-    def put(self, topic: str, data: bytes, log_ns: int, pub_ns: int) -> bool:
-        with self._lock:
-            if self.backlog_bytes + len(data) > self._max:
-                self.dropped += 1
-                return False
-            self.backlog_bytes += len(data)
-        self._queue.put((topic, data, log_ns, pub_ns))
-        return True
-
-    def _run(self) -> None:
-        while (item := self._queue.get()) is not None:
-            try:
-                self.recorder.write(*item)
-            except Exception as err:  # noqa: BLE001 - reported by the node; the thread goes on
-                self.error = f"writing {item[0]}: {err!r}"
-            with self._lock:
-                self.backlog_bytes -= len(item[1])
-
-    def close(self) -> None:
-        """Write everything queued, then stop the thread (the recorder stays open)."""
-        self._queue.put(None)
-        self._thread.join()
-
-
-class AnalysisNode(Node):
+class AnalysisNode(McapRecording, Node):
     """Rolling spectra and motion verdicts of the live stream; records the topics to MCAP."""
 
     def __init__(self, **node_kwargs: Any) -> None:
@@ -234,17 +181,11 @@ class AnalysisNode(Node):
         self._stream_error: str | None = None
 
         # ---- recording state (the recorder is optional: gear_dynamics_ros.recording.writer)
-        self._recorder: Any = None
-        self._writer: _BackgroundWriter | None = None
-        self._record_error: str | None = None
-        self._record_level = DiagnosticStatus.OK
-        self._record_reported: str | None = None  # last error logged (each distinct one once)
-        self._record_bytes_mark = (time.monotonic(), 0)
+        self._init_recording()
         self._record_topics: dict[str, tuple[str, QoSProfile]] = {}
 
         # ---- topics
-        # 3 s of batches: room to catch up after a stall before KEEP_LAST drops (which shows as a gap)
-        in_data = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300, reliability=ReliabilityPolicy.RELIABLE)
+        in_data = IN_DATA_QOS
         self._spectrum_pub = self.create_publisher(Float64MultiArray, "spectrum", DEFAULT_QOS,
                                                    event_callbacks=QUIET_PUBLISHER)
         self._motion_pub = self.create_publisher(String, "motion", LATCHED_QOS, event_callbacks=QUIET_PUBLISHER)
@@ -261,7 +202,6 @@ class AnalysisNode(Node):
         self._record_only = [("/clock", ClockMsg, DEFAULT_QOS, DEFAULT_QOS, None)] + [
             (name, Float64MultiArray, in_data, DATA_QOS, None) for name in getattr(messages, "SENSOR_UNITS", {})]
         self._subs = [self._subscribe(*entry) for entry in analysed]
-        self._record_subs: list[Any] = []
         for topic, msg_type, _, offered, _ in self._record_only:
             self._record_topics[self.resolve_topic_name(topic)] = (_type_name(msg_type), offered)
         self._record_topics[self._spectrum_pub.topic_name] = (_type_name(Float64MultiArray), DEFAULT_QOS)
@@ -312,6 +252,9 @@ class AnalysisNode(Node):
             self._busy_s += time.perf_counter() - start
 
         return receive
+
+    def _input_gaps(self) -> tuple[int, int]:
+        return self._analysis.gaps, self._analysis.missing_samples
 
     def _on_batch(self, data: bytes) -> None:
         t, x, _ = _table(data, messages.decode_batch_cdr, messages.decode_batch)
@@ -428,100 +371,6 @@ class AnalysisNode(Node):
 
     # ------------------------------------------------------------------ recording
 
-    def _start_recording(self) -> None:
-        try:
-            from ..recording.writer import McapRecorder
-        except ImportError as err:
-            self._set_record_error(DiagnosticStatus.WARN, f"recorder not available (recording.writer: {err})")
-            return
-        n = self._node
-        try:
-            recorder = McapRecorder(
-                n["record_dir"], prefix="gear_dynamics", split_size_bytes=round(n["record_split_size_mb"] * 1e6),
-                split_duration_s=float(n["record_split_duration_s"]), compression=n["record_compression"],
-            )
-            for topic, (type_name, qos) in self._record_topics.items():
-                recorder.add_topic(topic, type_name, qos=qos)
-        except Exception as err:  # noqa: BLE001 - unwritable directory, disk full: report, retry, analysis goes on
-            self._set_record_error(DiagnosticStatus.ERROR, f"cannot record to {n['record_dir']!r}: {err}")
-            return
-        self._recorder = recorder
-        self._writer = _BackgroundWriter(recorder)
-        self._record_bytes_mark = (time.monotonic(), 0)
-        if not self._record_subs:
-            self._record_subs = [self._subscribe(*entry) for entry in self._record_only]
-        if recorder.healthy:
-            self._record_ok()
-        else:
-            self._set_record_error(DiagnosticStatus.ERROR, recorder.last_error or "recorder not healthy")
-        self.get_logger().info(f"recording to {n['record_dir']!r} ({n['record_compression']})")
-
-    def _record(self, topic: str, data: bytes, info: dict) -> None:
-        writer = self._writer
-        if writer is None:
-            return
-        log_ns = info.get("received_timestamp") or time.time_ns()
-        pub_ns = info.get("source_timestamp") or log_ns
-        if not writer.put(topic, data, log_ns, pub_ns) and self._record_level == DiagnosticStatus.OK:
-            self._set_record_error(DiagnosticStatus.WARN, f"the disk does not keep up: more than "
-                                   f"{RECORD_BACKLOG_BYTES / 1e6:.0f} MB waiting, messages dropped")
-        if self._record_level != DiagnosticStatus.ERROR:
-            if not writer.recorder.healthy:
-                self._set_record_error(DiagnosticStatus.ERROR, writer.recorder.last_error or "recorder not healthy")
-            elif writer.error:
-                self._set_record_error(DiagnosticStatus.ERROR, writer.error)
-
-    def _set_record_error(self, level: bytes, text: str) -> None:
-        self._record_level, self._record_error = level, text
-        if text != self._record_reported:
-            self._record_reported = text
-            log = self.get_logger().error if level == DiagnosticStatus.ERROR else self.get_logger().warn
-            log(f"recording: {text}" + ("; retrying every 10 s, analysis goes on" if level == DiagnosticStatus.ERROR
-                                         else ""))
-
-    def _record_ok(self) -> None:
-        if self._record_level == DiagnosticStatus.ERROR and self._record_reported:
-            self.get_logger().info("recording: writing again")
-        self._record_level, self._record_error, self._record_reported = DiagnosticStatus.OK, None, None
-
-    def _retry_recording(self) -> None:
-        if not self._node["record"] or self._record_level != DiagnosticStatus.ERROR:
-            return
-        if self._recorder is None:
-            self._start_recording()
-            return
-        try:
-            self._recorder.retry()
-        except Exception as err:  # noqa: BLE001
-            self._set_record_error(DiagnosticStatus.ERROR, str(err) or repr(err))
-            return
-        if self._recorder.healthy:
-            if self._writer is not None:
-                self._writer.error = None
-            self._record_ok()
-        else:
-            self._set_record_error(DiagnosticStatus.ERROR, self._recorder.last_error or "recorder not healthy")
-
-    def stop_recording(self) -> None:
-        """Write what is queued and close (finalise) the recording; safe to call twice."""
-        recorder, writer = self._recorder, self._writer
-        self._recorder = self._writer = None
-        for sub in self._record_subs:
-            self.destroy_subscription(sub)
-        self._record_subs = []
-        if writer is not None:
-            writer.close()
-        if recorder is None:
-            return
-        try:
-            recorder.close()
-        except Exception as err:  # noqa: BLE001
-            self.get_logger().error(f"recording: closing failed: {err}")
-            return
-        files = list(getattr(recorder, "files", []))
-        self.get_logger().info(f"recording closed: {recorder.messages_written} messages in "
-                               f"{', '.join(map(str, files)) or 'no file'}")
-
     def close(self) -> None:
         """Stop the worker and finalise the recording (before destroy_node)."""
         self._closing = True
@@ -531,18 +380,7 @@ class AnalysisNode(Node):
     # ------------------------------------------------------------------ parameters
 
     def _check_node_value(self, name: str, value: Any) -> str | None:
-        _, kind, unit, _, low, high, _ = NODE_PARAMETERS[name]
-        if kind == "bool":
-            return None if isinstance(value, bool) else f"{name} = {value!r}: allowed: true or false"
-        if name == "record_compression":
-            return None if value in COMPRESSIONS else f"{name} = {value!r}: allowed: {_node_allowed(name)}"
-        if kind == "str":
-            return None if isinstance(value, str) and value else f"{name} = {value!r}: allowed: {_node_allowed(name)}"
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            return f"{name} = {value!r}: allowed: {_node_allowed(name)}"
-        if not low <= value <= high:
-            return f"{name} = {value!r} {unit}: out of range; allowed: {_node_allowed(name)}"
-        return None
+        return check_value(name, value, NODE_PARAMETERS[name])
 
     def _validate(self, params: list[Parameter]) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
         """(reason for refusal or None, analysis changes, node-parameter changes), without side effects."""
@@ -605,11 +443,7 @@ class AnalysisNode(Node):
             self._classify_timer = self.create_timer(1.0 / self._node["classify_rate"], self._on_classify_tick,
                                                      clock=self._steady)
         if "record" in names:
-            if self._node["record"] and self._recorder is None:
-                self._start_recording()
-            elif not self._node["record"]:
-                self.stop_recording()
-                self._record_ok()
+            self._record_switched()
 
     # ------------------------------------------------------------------ diagnostics
 
@@ -694,33 +528,6 @@ class AnalysisNode(Node):
                 parts.append(f"{channel}: {p.frequency_hz:.1f} Hz{order}")
         return self._status("spectrum", DiagnosticStatus.OK, "dominant peak " + "; ".join(parts), values)
 
-    def _recording_status(self, now: float) -> DiagnosticStatus:
-        a, n, rec, writer = self._analysis, self._node, self._recorder, self._writer
-        if writer is not None and self._record_level == DiagnosticStatus.WARN and \
-                writer.backlog_bytes < RECORD_BACKLOG_BYTES / 2:
-            self._record_ok()  # the writer caught up
-        values: dict[str, Any] = {"record": str(n["record"]).lower(), "directory": n["record_dir"],
-                                  "compression": n["record_compression"], "gaps": a.gaps,
-                                  "missing_samples": a.missing_samples, "last_error": self._record_error or "none"}
-        if rec is not None and writer is not None:
-            files = list(rec.files)
-            written = int(rec.bytes_written)
-            t0, b0 = self._record_bytes_mark
-            rate = (written - b0) / 1e6 / max(now - t0, 1e-9) * 60.0
-            self._record_bytes_mark = (now, written)
-            values.update(file=str(files[-1]) if files else "none", files=len(files),
-                          messages=int(rec.messages_written), bytes=written, mb_per_min=f"{rate:.2f}",
-                          dropped_messages=int(getattr(rec, "messages_dropped", 0)) + writer.dropped,
-                          backlog_mb=f"{writer.backlog_bytes / 1e6:.1f}")
-        if not n["record"]:
-            return self._status("recording", DiagnosticStatus.OK, f"recording off; {a.gaps} gaps in the input",
-                                values)
-        if self._record_error:
-            return self._status("recording", self._record_level, self._record_error, values)
-        return self._status("recording", DiagnosticStatus.OK,
-                            f"recording {values.get('file', '')}, {values.get('mb_per_min', '0')} MB/min, "
-                            f"{a.gaps} gaps", values)
-
     def _stream_status(self, cpu_share: float, busy: float) -> DiagnosticStatus:
         a = self._analysis
         info = a.stream
@@ -752,12 +559,6 @@ def _table(data: bytes, from_cdr, from_message):
         return from_cdr(data)
     except ValueError:
         return from_message(deserialize_message(data, Float64MultiArray))
-
-
-def _type_name(msg_type: type) -> str:
-    """'std_msgs/msg/Float64MultiArray' of a message class."""
-    module = msg_type.__module__.split(".")[0]
-    return f"{module}/msg/{msg_type.__name__}"
 
 
 #: after SIGINT/SIGTERM, keep taking the messages already in flight for this long before closing the file

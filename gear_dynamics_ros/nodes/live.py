@@ -1,9 +1,10 @@
-"""``gear-dynamics live``: sim_node and analysis_node for a bounded run, recorded to MCAP, then summarised.
+"""``gear-dynamics live``: sim_node, analysis_node and recorder_node for a bounded run, recorded to MCAP, then
+summarised.
 
-The main job of the README. Both nodes run as separate processes on one
+The main job of the README. The nodes run as separate processes on one
 ROS_DOMAIN_ID (the caller's, or a random one with localhost-only discovery so a
-demonstration never talks to other machines); after the run both get SIGINT,
-which finalises the recording, and the newest MCAP file is read back and summarised.
+demonstration never talks to other machines); after the run each gets SIGINT
+(the source first, the recorder last), which finalises the recording, and the newest MCAP file is read back and summarised.
 """
 
 from __future__ import annotations
@@ -90,12 +91,13 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
     before = set(record.glob("*.mcap"))
     logs = record / "ros_log"
     logs.mkdir(exist_ok=True)
-    print(f"gear-dynamics live: sim_node + analysis_node for {seconds:g} s on ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, "
-          f"parameters {params}, recording to {record}", flush=True)
-    analysis = _start("analysis_node", params, ["-p", f"record_dir:={record}", "-p", "record:=true"], env,
-                      logs / "analysis_node.log")
+    print(f"gear-dynamics live: sim_node + analysis_node + recorder_node for {seconds:g} s on ROS_DOMAIN_ID "
+          f"{env['ROS_DOMAIN_ID']}, parameters {params}, recording to {record}", flush=True)
+    recorder = _start("recorder_node", params, ["-p", f"record_dir:={record}", "-p", "record:=true"], env,
+                      logs / "recorder_node.log")
+    analysis = _start("analysis_node", params, ["-p", "record:=false"], env, logs / "analysis_node.log")
     sim = _start("sim_node", params, extra, env, logs / "sim_node.log")
-    procs = {"sim_node": sim, "analysis_node": analysis}
+    procs = {"sim_node": sim, "analysis_node": analysis, "recorder_node": recorder}
     try:
         deadline = time.monotonic() + seconds + 5.0  # start-up: the 800-period transient and discovery
         while time.monotonic() < deadline:
@@ -104,7 +106,7 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
                 raise RuntimeError(f"{', '.join(dead)} exited early; see {logs}")
             time.sleep(0.1)
     finally:
-        for name in ("sim_node", "analysis_node"):  # stop the source first, then let the recorder finish
+        for name in ("sim_node", "analysis_node", "recorder_node"):  # the source first, the recorder last
             p = procs[name]
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)

@@ -1,4 +1,5 @@
-"""Helpers for the analysis_node tests: sim_node and analysis_node in subprocesses, a probe in the test process.
+"""Helpers for the analysis_node tests: sim_node, analysis_node (and recorder_node) in subprocesses, a probe in
+the test process.
 
 Reuses tests.nodes.conftest (isolated random ROS_DOMAIN_ID, localhost discovery,
 fast-discovery Fast DDS profile, ROS_LOG_DIR under tmp_path, waits for matching).
@@ -19,11 +20,12 @@ from tests.nodes.conftest import MATCH_TIMEOUT_S, ROOT, Probe, SimProcess, ros_e
 
 
 class AnalysisProcess(SimProcess):
-    """analysis_node started with ``python -m`` and config/paper.yaml, stdout/stderr to files."""
+    """analysis_node (or another of the package's nodes) started with ``python -m`` and config/paper.yaml,
+    stdout/stderr to files."""
 
-    def __init__(self, env: dict[str, str], logs: Path, args: list[str]):
-        self.stdout_path, self.stderr_path = logs / "analysis_node.stdout", logs / "analysis_node.stderr"
-        cmd = [sys.executable, "-m", "gear_dynamics_ros.nodes.analysis_node", "--ros-args", "--params-file",
+    def __init__(self, env: dict[str, str], logs: Path, args: list[str], node: str = "analysis_node"):
+        self.stdout_path, self.stderr_path = logs / f"{node}.stdout", logs / f"{node}.stderr"
+        cmd = [sys.executable, "-m", f"gear_dynamics_ros.nodes.{node}", "--ros-args", "--params-file",
                "config/paper.yaml", *args]
         with open(self.stdout_path, "wb") as out, open(self.stderr_path, "wb") as err:
             self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=err)
@@ -37,7 +39,9 @@ class AnalysisProbe(Probe):
         self.spectra: list[tuple[list[str], Any, float]] = []  # (columns, table, receipt time)
         self.motion: list[dict[str, Any]] = []
         self.analysis_diagnostics: list[dict[str, dict[str, Any]]] = []
+        self.recorder_diagnostics: list[dict[str, dict[str, Any]]] = []
         self.procs: list[SimProcess] = []
+        self.recorder: AnalysisProcess | None = None
 
     def subscribe_analysis(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
@@ -51,14 +55,16 @@ class AnalysisProbe(Probe):
             self.spectra.append((columns, table.copy(), time.monotonic()))
 
         def on_diag(msg):
-            statuses = {}
-            for status in msg.status:
-                if status.name.startswith("analysis_node"):
-                    d = {kv.key: kv.value for kv in status.values}
-                    d["level"], d["message"] = status.level, status.message
-                    statuses[status.name.split(": ", 1)[1]] = d
-            if statuses:
-                self.analysis_diagnostics.append(statuses)
+            for node, into in (("analysis_node", self.analysis_diagnostics),
+                               ("recorder_node", self.recorder_diagnostics)):
+                statuses = {}
+                for status in msg.status:
+                    if status.name.startswith(node + ": "):
+                        d = {kv.key: kv.value for kv in status.values}
+                        d["level"], d["message"] = status.level, status.message
+                        statuses[status.name.split(": ", 1)[1]] = d
+                if statuses:
+                    into.append(statuses)
 
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -88,11 +94,12 @@ class AnalysisProbe(Probe):
         return self.until(lambda: next((m for m in self.motion[after:] if m["label"] != "settling" and where(m)),
                                        None), timeout, "a motion verdict")
 
-    def status(self, name: str, predicate=lambda d: True, timeout: float = 15.0) -> dict[str, Any]:
-        start = len(self.analysis_diagnostics)
-        return self.until(lambda: next((d[name] for d in self.analysis_diagnostics[start:]
-                                        if name in d and predicate(d[name])), None), timeout,
-                          f"analysis_node's {name!r} status")
+    def status(self, name: str, predicate=lambda d: True, timeout: float = 15.0,
+               node: str = "analysis_node") -> dict[str, Any]:
+        seen = self.recorder_diagnostics if node == "recorder_node" else self.analysis_diagnostics
+        start = len(seen)
+        return self.until(lambda: next((d[name] for d in seen[start:] if name in d and predicate(d[name])), None),
+                          timeout, f"{node}'s {name!r} status")
 
     def set_parameters(self, *params) -> list[Any]:
         from rcl_interfaces.srv import SetParameters
@@ -106,19 +113,23 @@ class AnalysisProbe(Probe):
 
 @pytest.fixture
 def nodes(ros_env):  # noqa: F811 (the imported fixture)
-    """nodes(sim_args, analysis_args) -> (sim, analysis, probe); all cleaned up after the test."""
+    """nodes(sim_args, analysis_args, recorder_args=None) -> (sim, analysis, probe); with recorder_args a
+    recorder_node too (probe.recorder), started before the source; all cleaned up after the test."""
     started: list[Any] = []
 
-    def start(sim_args=(), analysis_args=()) -> tuple[SimProcess, AnalysisProcess, AnalysisProbe]:
+    def start(sim_args=(), analysis_args=(), recorder_args=None) -> tuple[SimProcess, AnalysisProcess, AnalysisProbe]:
         probe = AnalysisProbe(ros_env["domain"])
         started.append(probe)
         probe.subscribe()
         probe.subscribe_analysis()
+        if recorder_args is not None:
+            probe.recorder = AnalysisProcess(ros_env["env"], ros_env["logs"], list(recorder_args), "recorder_node")
+            started.append(probe.recorder)
         sim = SimProcess(ros_env["env"], ros_env["logs"], list(sim_args))
         started.append(sim)
         analysis = AnalysisProcess(ros_env["env"], ros_env["logs"], list(analysis_args))
         started.append(analysis)
-        probe.procs = [sim, analysis]
+        probe.procs = [sim, analysis] + ([probe.recorder] if probe.recorder else [])
         return sim, analysis, probe
 
     yield start

@@ -1,4 +1,5 @@
-"""sim_node -> analysis_node -> MCAP, read back independently, replayed; SIGTERM finalises, SIGKILL recovers.
+"""sim_node -> recorder_node (beside analysis_node) -> MCAP, read back independently, replayed; SIGTERM
+finalises, SIGKILL recovers. (analysis_node recording in its own process: test_analysis_node.py.)
 
 Everything runs over real DDS in separate processes (fixtures in tests/analysis_node/conftest.py).
 """
@@ -42,20 +43,24 @@ def test_recording_holds_every_published_batch_and_replays(nodes, tmp_path, ros_
     from mcap_ros2.reader import read_ros2_messages
 
     record = tmp_path / "rec"
-    sim, analysis, probe = nodes(analysis_args=["-p", f"record_dir:={record}"])
+    sim, analysis, probe = nodes(analysis_args=["-p", "record:=false"], recorder_args=["-p", f"record_dir:={record}"])
+    recorder = probe.recorder
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
     probe.wait_matched(sim)
-    probe.until(lambda: probe.status("recording", lambda d: int(d.get("messages", "0")) > 0, timeout=60),
-                60, "the recorder writing")
+    probe.until(lambda: probe.status("recording", lambda d: int(d.get("messages", "0")) > 0, timeout=60,
+                                     node="recorder_node"), 60, "the recorder writing")
     probe.until(lambda: probe.sample_count() > 3 * 51200, 60, "3 s of samples")
+    gaps = probe.status("recording", timeout=30, node="recorder_node")
+    assert gaps["gaps"] == "0" and gaps["missing_samples"] == "0" and int(gaps["batches"]) > 100, gaps
     assert sim.stop(signal.SIGINT) == 0  # the source stops first: nothing is in flight afterwards
     probe.drain()  # take the last batches here too (the recorder's queue drains on close)
-    assert analysis.stop(signal.SIGTERM) == 0
+    assert analysis.stop(signal.SIGINT) == 0
+    assert recorder.stop(signal.SIGTERM) == 0
     path = only_file(record)
-    assert "Traceback" not in analysis.stderr()
+    assert "Traceback" not in recorder.stderr() and "recording closed" in recorder.stderr()
 
     # finalised: summary and statistics, readable by the independent decoder, every message decodes
     with open(path, "rb") as f:
@@ -107,12 +112,13 @@ def test_sigkill_during_recording_leaves_a_recoverable_file(nodes, tmp_path):
     from gear_dynamics_ros.recording.reader import ReadReport, read_messages, recover
 
     record = tmp_path / "rec"
-    sim, analysis, probe = nodes(analysis_args=["-p", f"record_dir:={record}"])
+    sim, analysis, probe = nodes(analysis_args=["-p", "record:=false"], recorder_args=["-p", f"record_dir:={record}"])
     probe.wait_matched(sim)
-    probe.until(lambda: probe.status("recording", lambda d: int(d.get("messages", "0")) > 2000, timeout=60),
-                60, "the recorder writing 2000 messages")
-    analysis.proc.send_signal(signal.SIGKILL)
-    analysis.proc.wait(timeout=10)
+    probe.until(lambda: probe.status("recording", lambda d: int(d.get("messages", "0")) > 2000, timeout=60,
+                                     node="recorder_node"), 60, "the recorder writing 2000 messages")
+    probe.procs.remove(probe.recorder)  # its death is the point here
+    probe.recorder.proc.send_signal(signal.SIGKILL)
+    probe.recorder.proc.wait(timeout=10)
     path = only_file(record)
     report = ReadReport(str(path))
     recovered_live = list(read_messages(path, report=report))
@@ -123,4 +129,4 @@ def test_sigkill_during_recording_leaves_a_recoverable_file(nodes, tmp_path):
     from mcap_ros2.reader import read_ros2_messages
 
     assert len(list(read_ros2_messages(str(out)))) == len(recovered_live)
-    assert sim.alive()
+    assert sim.alive() and analysis.alive()

@@ -1,4 +1,4 @@
-"""The README's first command: `gear-dynamics live` runs both nodes, records, and summarises the file."""
+"""The README's first command: `gear-dynamics live` runs the three nodes, records, and summarises the file."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def test_live_records_a_gapless_run_and_summarises_it(ros_env, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Traceback" not in proc.stderr
     summary = json.loads(proc.stdout[proc.stdout.index("{"):])
-    assert summary["exit_codes"] == {"sim_node": 0, "analysis_node": 0}
+    assert summary["exit_codes"] == {"sim_node": 0, "analysis_node": 0, "recorder_node": 0}
     (rec,) = summary["recordings"]
     assert rec["sample_gaps"] == 0 and rec["samples"] > 51200
     assert {"/mesh_displacement", "/poincare", "/mesh_physical", "/accelerometer", "/diagnostics", "/spectrum",
