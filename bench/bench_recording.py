@@ -1,12 +1,13 @@
 """Recording the full 51.2 kHz stream plus events: loss, CPU share, MB per simulated minute.
 
-Runs sim_node and analysis_node (separate processes) for --seconds per configuration:
-recording with zstd, recording uncompressed, and not recording. For each: the
-analysis node's CPU share of one core (/proc), the batches sim_node published vs
-those in the file (loss), gaps the node counted, and the file size per simulated
-minute. Headroom = 1 / CPU share. The CPU share is also split by thread (main, the
-other Python threads such as the MCAP writer, the middleware's), which shows where
-recording costs.
+Runs sim_node, analysis_node and, where it records, recorder_node (separate processes)
+for --seconds per configuration: recorder_node recording with zstd and uncompressed
+(the default design: analysis_node does not record), analysis_node recording itself
+(record:=true, one process) with zstd and uncompressed, and nobody recording. For each:
+the analysis node's CPU share of one core (/proc), the recorder's, the samples in the
+file and the gaps between its batches (loss), and the file size per simulated minute.
+Headroom = 1 / CPU share. The CPU share is also split by thread (main, the other Python
+threads such as the MCAP writer, the middleware's), which shows where recording costs.
 
 Run: .venv/bin/python bench/bench_recording.py [--seconds 10]
 """
@@ -47,30 +48,44 @@ def thread_cpu(pid: int) -> dict[str, float]:
     return out
 
 
-def run(seconds: float, record: bool, compression: str) -> dict:
+def run(seconds: float, record: bool, compression: str, recorder: bool = False) -> dict:
+    """One configuration; record: someone records, in recorder_node (recorder) or in analysis_node."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(100, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                FASTRTPS_DEFAULT_PROFILES_FILE=str(PROFILE), ROS_LOG_DIR=tempfile.mkdtemp())
     out = Path(tempfile.mkdtemp())
     params = str(ROOT / "config" / "paper.yaml")
+    in_analysis = record and not recorder
     analysis = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.analysis_node", "--ros-args",
-                                 "--params-file", params, "-p", f"record:={str(record).lower()}",
+                                 "--params-file", params, "-p", f"record:={str(in_analysis).lower()}",
                                  "-p", f"record_dir:={out}", "-p", f"record_compression:={compression}"],
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rec_proc = None
+    if record and recorder:
+        rec_proc = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.recorder_node", "--ros-args",
+                                     "--params-file", params, "-p", f"record_dir:={out}",
+                                     "-p", f"record_compression:={compression}"],
+                                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(3.0)  # the analysis node subscribes before the source starts, so it sees every batch
     sim = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node", "--ros-args",
                             "--params-file", params], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     time.sleep(4.0)  # transient and discovery
     c0, w0, t0 = cpu_seconds(analysis.pid), time.monotonic(), thread_cpu(analysis.pid)
+    r0 = (cpu_seconds(rec_proc.pid), thread_cpu(rec_proc.pid)) if rec_proc else None
     time.sleep(seconds)
     wall = time.monotonic() - w0
     share = (cpu_seconds(analysis.pid) - c0) / wall
     threads = {k: (v - t0[k]) / wall for k, v in thread_cpu(analysis.pid).items()}
+    result = {"cpu": share, "threads": threads}
+    if rec_proc:
+        result["recorder_cpu"] = (cpu_seconds(rec_proc.pid) - r0[0]) / wall
+        result["recorder_threads"] = {k: (v - r0[1][k]) / wall for k, v in thread_cpu(rec_proc.pid).items()}
     sim.send_signal(signal.SIGINT)
     sim.wait(timeout=30)
     time.sleep(1.0)
-    analysis.send_signal(signal.SIGINT)
-    analysis.wait(timeout=60)
-    result = {"cpu": share, "threads": threads}
+    for proc in (analysis, rec_proc):
+        if proc is not None:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=60)
     if record:
         from gear_dynamics_ros.recording.reader import read_messages
 
@@ -99,20 +114,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=10.0)
     args = parser.parse_args()
-    rows = [("recording, zstd", run(args.seconds, True, "zstd")),
-            ("recording, uncompressed", run(args.seconds, True, "none")),
+    rows = [("recorder_node, zstd", run(args.seconds, True, "zstd", recorder=True)),
+            ("recorder_node, uncompressed", run(args.seconds, True, "none", recorder=True)),
+            ("analysis_node records itself, zstd", run(args.seconds, True, "zstd")),
+            ("analysis_node records itself, uncompressed", run(args.seconds, True, "none")),
             ("not recording", run(args.seconds, False, "zstd"))]
-    print(f"# analysis_node on the live 51.2 kHz stream (all sim_node topics), {args.seconds:g} s per row")
-    print("| configuration | CPU share of one core | headroom | MB per simulated minute | batches in file | gaps |")
-    print("|---|---|---|---|---|---|")
+    print(f"# analysis_node (and recorder_node) on the live 51.2 kHz stream (all sim_node topics), {args.seconds:g} s "
+          "per row")
+    print("| configuration | analysis_node CPU share of one core | analysis_node headroom | recorder_node CPU share "
+          "| MB per simulated minute | batches in file | gaps |")
+    print("|---|---|---|---|---|---|---|")
     for name, r in rows:
         extra = (f"{r['mb_per_min']:.0f} | {r['batches']} ({r['span']:.1f} s) | {r['gaps']}" if "mb_per_min" in r
                  else "- | - | -")
-        print(f"| {name} | {r['cpu']:.2f} | {1 / r['cpu']:.1f}x | {extra} |")
-    print("\nanalysis_node CPU share by thread (main: executor, callbacks, analysis; other Python: the MCAP "
-          "writer and the classifier; DDS: the middleware's):")
+        rec = f"{r['recorder_cpu']:.2f}" if "recorder_cpu" in r else "-"
+        print(f"| {name} | {r['cpu']:.2f} | {1 / r['cpu']:.1f}x | {rec} | {extra} |")
+    print("\nCPU share by thread (main: executor, callbacks, analysis; other Python: the MCAP writer and the "
+          "classifier; DDS: the middleware's):")
     for name, r in rows:
-        print(f"  {name}: " + ", ".join(f"{k} {v:.3f}" for k, v in r["threads"].items()))
+        print(f"  {name}: analysis_node " + ", ".join(f"{k} {v:.3f}" for k, v in r["threads"].items())
+              + ("; recorder_node " + ", ".join(f"{k} {v:.3f}" for k, v in r["recorder_threads"].items())
+                 if "recorder_threads" in r else ""))
 
 
 if __name__ == "__main__":

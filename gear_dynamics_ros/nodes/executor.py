@@ -101,7 +101,7 @@ class DirectExecutor(SingleThreadedExecutor):
 
         # a callback may destroy an entity that is still in this pass's lists: it is skipped
         ready = ws.get_ready_entities("timer")
-        for t in timers:
+        for t in timers if ready else ():
             try:
                 if t.handle.pointer in ready and t.handle.is_timer_ready():
                     t.handle.call_timer()
@@ -109,21 +109,21 @@ class DirectExecutor(SingleThreadedExecutor):
             except InvalidHandle:
                 pass
         ready = ws.get_ready_entities("subscription")
-        for s in subs:
+        for s in subs if ready else ():
             try:
                 if s.handle.pointer in ready:
                     self._take(s)
             except InvalidHandle:
                 pass
         ready = ws.get_ready_entities("guard_condition")
-        for g in guards:
+        for g in guards if ready else ():
             try:
                 if g.handle.pointer in ready and g.callback is not None:
                     g.callback()
             except InvalidHandle:
                 pass
         ready = ws.get_ready_entities("service")
-        for s in services:
+        for s in services if ready else ():
             try:
                 if s.handle.pointer in ready:
                     request, header = s.handle.service_take_request(s.srv_type.Request)
