@@ -34,7 +34,8 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
-import scipy.signal  # noqa: F401 - loaded with the node: a first import at the first spectrum stalled the callbacks for 1-3 s
+# loaded with the node: a first import at the first spectrum stalled the callbacks for 1-3 s
+import scipy.signal  # noqa: F401
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     SetParametersResult,
@@ -87,6 +88,9 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, str, str, float | None, float | None,
     "spectrum_rate": (2.0, "float", "Hz", "spectra published per second of wall clock", 0.1, 50.0, True),
     "classify_rate": (1.0, "float", "Hz", "motion verdicts per second of wall clock", 0.1, 20.0, True),
     **RECORD_PARAMETERS,
+    # recorder_node records by default, in its own process; here recording is the one-process option
+    "record": (False, "bool", "", "record the package's topics, the inputs and /diagnostics to MCAP in this "
+               "process (recorder_node does it in its own)", None, None, True),
 }
 
 

@@ -4,7 +4,8 @@ summarised.
 The main job of the README. The nodes run as separate processes on one
 ROS_DOMAIN_ID (the caller's, or a random one with localhost-only discovery so a
 demonstration never talks to other machines); after the run each gets SIGINT
-(the source first, the recorder last), which finalises the recording, and the newest MCAP file is read back and summarised.
+(the source first, the recorder last), which finalises the recording, and the
+newest MCAP file is read back and summarised.
 """
 
 from __future__ import annotations
@@ -21,6 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from ..model.parameters import ParameterError, default_preset_path
+
+
+#: the longest start-up accepted (s), and the file size (bytes) taken as "the stream is being recorded": the
+#: recorder writes its first chunk (1 MB) after about 40 ms of stream
+START_UP_LIMIT_S = 60.0
+STREAMING_BYTES = 1_000_000
 
 
 def _start(module: str, params_file: Path, extra: list[str], env: dict[str, str], log: Path) -> subprocess.Popen:
@@ -99,12 +106,21 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
     sim = _start("sim_node", params, extra, env, logs / "sim_node.log")
     procs = {"sim_node": sim, "analysis_node": analysis, "recorder_node": recorder}
     try:
-        deadline = time.monotonic() + seconds + 5.0  # start-up: the 800-period transient and discovery
+        # the run's seconds count from when the stream reaches the file (start-up, the 800-period transient
+        # and discovery take a few seconds, more on a loaded machine)
+        started = None
+        deadline = time.monotonic() + START_UP_LIMIT_S
         while time.monotonic() < deadline:
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 raise RuntimeError(f"{', '.join(dead)} exited early; see {logs}")
+            new = set(record.glob("*.mcap")) - before
+            if started is None and any(f.stat().st_size > STREAMING_BYTES for f in new):
+                started = time.monotonic()
+                deadline = started + seconds
             time.sleep(0.1)
+        if started is None:
+            raise RuntimeError(f"no stream reached the recording within {START_UP_LIMIT_S:g} s; see {logs}")
     finally:
         for name in ("sim_node", "analysis_node", "recorder_node"):  # the source first, the recorder last
             p = procs[name]
