@@ -6,7 +6,7 @@ Writes recordings/fault_runup/*.mcap and docs/figures/fault_runup.png, prints th
 sim_node runs in real time with a sun tooth fault (fault_error 4 b_c, severity 0);
 the script ramps the input speed from 1500 to 3000 rad/s (speed topic,
 speed_ramp_limit 150 rad/s^2, 10 s), then, at 3000 rad/s, raises fault_severity in
-steps to 0.9 (parameter service), while analysis_node records everything. The plot
+steps to 0.9 (parameter service), while recorder_node records everything. The plot
 is read back from the recording only: with the speed held, the RMS and the
 sideband-energy ratio of the stage-1 accelerometer rise with the severity.
 """
@@ -39,8 +39,10 @@ def main() -> None:
     params = str(ROOT / "config" / "paper.yaml")
     before = set(out_dir.glob("*.mcap"))
     procs = [
-        subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.analysis_node", "--ros-args", "--params-file",
+        subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.recorder_node", "--ros-args", "--params-file",
                           params, "-p", f"record_dir:={out_dir}"], env=env),
+        subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.analysis_node", "--ros-args", "--params-file",
+                          params], env=env),
         subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node", "--ros-args", "--params-file",
                           params, "-p", "input_speed:=1500.0", "-p", "fault_gear:=sun", "-p", "fault_error:=4.0",
                           "-p", "speed_ramp_limit:=150.0", "-p", "xi:=0.12"], env=env),

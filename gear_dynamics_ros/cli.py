@@ -413,7 +413,8 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--title")
     fig.set_defaults(func=cmd_figure)
 
-    live = sub.add_parser("live", help="run sim_node and analysis_node for a while, record to MCAP, summarise")
+    live = sub.add_parser("live", help="run sim_node, analysis_node and recorder_node for a while, record to MCAP, "
+                          "summarise")
     live.add_argument("--config", help="ROS 2 parameter file for both nodes (default: the paper preset)")
     live.add_argument("--seconds", type=float, default=3.0,
                       help="wall-clock seconds to run after a 5 s start-up allowance")

@@ -1,8 +1,9 @@
-"""analysis_node: rolling spectra and motion classification of sim_node's stream, and its MCAP recording.
+"""analysis_node: rolling spectra and motion classification of sim_node's stream (and, with record:=true, its
+MCAP recording in this process; recorder_node records in a process of its own by default).
 
 Wires ROS topics, parameters and timers around
 :class:`~gear_dynamics_ros.analysis.rolling.RollingAnalysis` (all numerics) and
-:class:`~gear_dynamics_ros.recording.writer.McapRecorder` (all file writing).
+:class:`~gear_dynamics_ros.nodes.mcap_recording.McapRecording` (recording, shared with recorder_node).
 
 Subscribes (reliable; serialized, so the recorder writes the bytes as received):
 ``mesh_displacement``, ``poincare``, ``mesh_displacement/description`` (transient
