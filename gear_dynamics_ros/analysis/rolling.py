@@ -209,19 +209,39 @@ def mesh_frequencies_hz(parameters: Mapping[str, Any], w_d: float, input_speed: 
 def welch_psd(values: np.ndarray, sample_rate: float, length: int, overlap: float) -> tuple[np.ndarray, np.ndarray]:
     """One-sided Welch PSD of each column of values (n, c): (frequency in Hz (bins,), PSD in 1/Hz (bins, c)).
 
-    Hann window, constant detrend, ``length`` samples per segment (at most n),
-    round(overlap * length) samples of overlap.
+    Hann window (periodic, as scipy.signal.get_window gives it), constant detrend,
+    ``length`` samples per segment (at most n), round(overlap * length) samples of
+    overlap, the full segments from the first sample on, mean of the periodograms:
+    scipy.signal.welch's estimate with those settings (the tests compare the two).
+    Written out in numpy because scipy's general implementation took 24 ms for the
+    node's 1 s window at 51.2 kHz on this machine, a quarter of the analysis node's CPU
+    at 2 spectra a second; this takes a few.
     """
-    from scipy.signal import welch
-
     values = np.asarray(values, dtype=float)
     if values.ndim == 1:
         values = values[:, None]
     length = min(int(length), len(values))
     noverlap = min(round(overlap * length), length - 1)
-    f, p = welch(values, fs=sample_rate, window="hann", nperseg=length, noverlap=noverlap, detrend="constant",
-                 axis=0)
-    return f, p
+    step = length - noverlap
+    count = (len(values) - noverlap) // step
+    window = _hann(length)
+    frequency = np.fft.rfftfreq(length, 1.0 / sample_rate)
+    psd = np.zeros((len(frequency), values.shape[1]))
+    for i in range(count):  # segment by segment: no (segments x length) copy
+        segment = values[i * step : i * step + length]
+        spectrum = np.fft.rfft((segment - segment.mean(axis=0)) * window[:, None], axis=0)
+        psd += spectrum.real ** 2 + spectrum.imag ** 2
+    psd *= 1.0 / (count * sample_rate * float(np.dot(window, window)))
+    if length % 2:
+        psd[1:] *= 2.0
+    else:
+        psd[1:-1] *= 2.0
+    return frequency, psd
+
+
+def _hann(n: int) -> np.ndarray:
+    """The periodic (DFT-even) Hann window of n samples."""
+    return 0.5 - 0.5 * np.cos(2.0 * math.pi * np.arange(n) / n)
 
 
 @dataclass(frozen=True)

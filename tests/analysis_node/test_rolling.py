@@ -95,6 +95,22 @@ def test_welch_psd_is_scipys_and_finds_a_sine():
     assert np.sum(p[:, 0]) * f[1] == pytest.approx(np.var(x), rel=0.02)
 
 
+@pytest.mark.parametrize("n, length, overlap, columns", [(51200, 8192, 0.5, 1), (51200, 4096, 0.0, 3),
+                                                       (10001, 1023, 0.95, 2), (700, 8192, 0.5, 1),
+                                                       (9000, 2048, 0.25, 1), (257, 256, 0.9, 2)])
+def test_welch_psd_equals_scipy_welch(n, length, overlap, columns):
+    """welch_psd is written out in numpy; scipy.signal.welch with the same settings is the reference (odd and
+    even lengths, a window longer than the data, overlaps from 0 to 0.95, several columns)."""
+    x = np.random.default_rng(n + length).standard_normal((n, columns)) * np.arange(1, columns + 1)
+    f, p = welch_psd(x, RATE, length, overlap)
+    nperseg = min(length, n)
+    f_ref, p_ref = welch(x, fs=RATE, window="hann", nperseg=nperseg, noverlap=min(round(overlap * nperseg),
+                                                                                      nperseg - 1),
+                         detrend="constant", axis=0)
+    np.testing.assert_allclose(f, f_ref, rtol=1e-15)
+    np.testing.assert_allclose(p, p_ref, rtol=1e-10, atol=1e-16 * np.max(p_ref))
+
+
 def test_dominant_peaks_strongest_first_with_orders():
     t = np.arange(int(RATE)) / RATE
     x = np.sin(2 * math.pi * 1000.0 * t) + 0.3 * np.sin(2 * math.pi * 2000.0 * t) + 0.1 * np.sin(2 * math.pi * 175.0 * t)
