@@ -415,9 +415,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     live = sub.add_parser("live", help="run sim_node, analysis_node and recorder_node for a while, record to MCAP, "
                           "summarise")
-    live.add_argument("--config", help="ROS 2 parameter file for both nodes (default: the paper preset)")
+    live.add_argument("--config", help="ROS 2 parameter file for the three nodes (default: the paper preset)")
     live.add_argument("--seconds", type=float, default=3.0,
-                      help="wall-clock seconds to run after a 5 s start-up allowance")
+                      help="wall-clock seconds to run, counted from when the stream reaches the recording "
+                           "(start-up may take up to 60 s)")
     live.add_argument("--record-dir", default="recordings", help="where the MCAP files go")
     live.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a sim_node parameter")
     live.add_argument("--json", action="store_true", help="print the summary as JSON")

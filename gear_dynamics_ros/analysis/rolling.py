@@ -240,7 +240,9 @@ def welch_psd(values: np.ndarray, sample_rate: float, length: int, overlap: floa
 
 
 def _hann(n: int) -> np.ndarray:
-    """The periodic (DFT-even) Hann window of n samples."""
+    """The periodic (DFT-even) Hann window of n samples (one sample: 1, as scipy gives it)."""
+    if n == 1:
+        return np.ones(1)
     return 0.5 - 0.5 * np.cos(2.0 * math.pi * np.arange(n) / n)
 
 

@@ -12,11 +12,15 @@ entities changes), waits once, then runs every ready timer, subscription (taking
 is queued, up to ``max_per_subscription`` messages), guard condition, service and
 waitable directly in the calling thread. What it leaves out, on purpose:
 
-- coroutine callbacks, tasks (``create_task``) and service clients: a node that has
-  any is served by rclpy's own SingleThreadedExecutor code for that pass, so nothing
-  is lost, only the speed;
+- coroutine callbacks, pending tasks (``create_task``), service clients and waitables
+  with entities other than events (action servers and clients): while there are any,
+  each pass is rclpy's own SingleThreadedExecutor code, so nothing is lost, only the
+  speed; once they are gone the direct passes resume;
 - callback groups: everything runs in this one thread, one callback at a time, which
-  is what both kinds of group allow.
+  is what both kinds of group allow;
+- other threads: rclpy holds every entity's handle through the wait so that another
+  thread cannot destroy it meanwhile; this executor does not, so the node it spins must
+  not be changed from another thread (triggering a guard condition is fine).
 
 The package's nodes (sim_node, analysis_node) run on it; tests drive them over DDS
 from other processes, so every kind of entity they have (timers, raw and typed
@@ -60,20 +64,38 @@ class DirectExecutor(SingleThreadedExecutor):
         self.passes = 0  # waits done (for benchmarks)
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
+        if self._is_shutdown or self._guard is None:
+            return
         nodes = self.get_nodes()
-        if self._tasks or any(n._clients for n in nodes):  # noqa: SLF001 - see the module: rclpy's path
-            super().spin_once(timeout_sec)
-            return
-        if self._is_shutdown:
-            return
         subs = [s for n in nodes for s in n.subscriptions]
         timers = [t for n in nodes for t in n.timers]
         guards = [g for n in nodes for g in n.guards]
         services = [s for n in nodes for s in n.services]
         waitables = [w for n in nodes for w in n.waitables]
         events = 0
+        others = 0  # entities of waitables that are not events
         for w in waitables:
-            events += w.get_num_entities().num_events
+            e = w.get_num_entities()
+            events += e.num_events
+            others += e.num_subscriptions + e.num_guard_conditions + e.num_timers + e.num_clients + e.num_services
+        pending = False
+        if self._tasks:
+            with self._tasks_lock:
+                self._tasks = [t for t in self._tasks if not t[0].done()]
+                pending = bool(self._tasks)
+        if (pending or others or any(n._clients for n in nodes)  # noqa: SLF001 - rclpy's own list
+                or any(inspect.iscoroutinefunction(e.callback) for e in (*subs, *timers, *guards, *services))):
+            super().spin_once(timeout_sec)  # see the module: rclpy's path, for this pass
+            return
+        if self._cb_iter is not None:
+            # back from rclpy's path: let its generator go, and re-arm the guard conditions it had taken
+            # from a wait but not yet handled
+            self._cb_iter.close()
+            self._cb_iter = None
+            for g in guards:
+                if g._executor_triggered:  # noqa: SLF001 - rclpy's own flag
+                    g._executor_triggered = False  # noqa: SLF001
+                    g.trigger()
         counts = (len(subs), len(guards) + 2, len(timers), 0, len(services), events)
         if counts != self._wait_counts:
             self._wait_set = _rclpy.WaitSet(*counts, self._context.handle)
@@ -134,7 +156,10 @@ class DirectExecutor(SingleThreadedExecutor):
         for w in waitables:
             try:
                 if w.is_ready(ws):
-                    _run_to_end(w.execute(w.take_data()))
+                    data = w.take_data()
+                    for future in w._futures:  # noqa: SLF001 - as rclpy's own executor does
+                        future._set_executor(self)  # noqa: SLF001
+                    _run_to_end(w.execute(data))
             except InvalidHandle:
                 pass
 

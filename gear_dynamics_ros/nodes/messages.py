@@ -214,7 +214,8 @@ def rows_from_cdr(data: bytes, row_label: str = SAMPLES_LABEL) -> np.ndarray:
             dims.append((label, size))
         offset, n = struct.unpack_from("<II", data, pos)
         pos += 8
-        pos += -(pos - 4) % 8
+        if n:  # Fast CDR aligns the doubles, not an empty sequence
+            pos += -(pos - 4) % 8
         if pos + 8 * n > len(data):
             raise ValueError(f"{n} values announced, {len(data) - pos} bytes left")
         values = np.frombuffer(data, dtype="<f8", count=n, offset=pos)

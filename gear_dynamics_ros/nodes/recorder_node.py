@@ -31,6 +31,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -110,8 +111,9 @@ class RecorderNode(McapRecording, Node):
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._after_set)
         self._diag_mark = (time.monotonic(), time.process_time())
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
-        self.create_timer(RECORD_RETRY_S, self._retry_recording)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # wall time also under use_sim_time
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
+        self.create_timer(RECORD_RETRY_S, self._retry_recording, clock=steady)
         if self._node["record"]:
             self._start_recording()
         self.get_logger().info(f"{len(self._subs)} topics; recording "

@@ -6,11 +6,15 @@ and the rosbag2-style full definition text, message encoding ``cdr``, channel me
 (zstd, lz4 or uncompressed) with message indexes, and the summary the mcap library writes
 by default (schemas, channels, Statistics, chunk indexes, summary offsets, CRCs).
 
-The records are built with ``mcap.records``; the file layer is this module's own so that
-the state only changes once bytes are on disk:
+Schemas, channels, indexes and the summary are built with ``mcap.records``; messages and
+chunks are laid out here (the MCAP specification's layout: a chunk keeps the received
+CDR bytes as they are, so nothing is copied into a growing buffer). The file layer is this
+module's own so that the state only changes once bytes are on disk:
 
-- every completed chunk is written with ``os.write`` at once (no user-space buffer), so
-  after a SIGKILL everything up to the last complete chunk is in the file, and
+- every completed chunk, with its message indexes, is written straight to the file
+  (``os.writev``, no user-space buffer; a chunk of more than 1024 pieces takes several
+  calls, and a torn tail is what the reader skips), so after a SIGKILL everything up to
+  the last complete chunk is in the file, and
   :func:`gear_dynamics_ros.recording.reader.read_messages` reads it. A chunk is completed
   when it holds ``chunk_size`` bytes (uncompressed) or spans ``chunk_duration_s`` of log
   time, and on :meth:`McapRecorder.flush`;
@@ -111,7 +115,7 @@ def _compress(kind: str, data: bytes) -> bytes:
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 #: a Chunk record's fixed part: opcode, record length, message start and end time, uncompressed size and CRC
 _CHUNK_HEAD = struct.Struct("<BQQQQI")
-_IOV_MAX = min(os.sysconf("SC_IOV_MAX") if hasattr(os, "sysconf") else 1024, 1024)
+_IOV_MAX = max(min(os.sysconf("SC_IOV_MAX") if hasattr(os, "sysconf") else 1024, 1024), 16)  # -1: unknown
 
 
 class _ChunkRecords:

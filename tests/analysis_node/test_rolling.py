@@ -97,7 +97,7 @@ def test_welch_psd_is_scipys_and_finds_a_sine():
 
 @pytest.mark.parametrize("n, length, overlap, columns", [(51200, 8192, 0.5, 1), (51200, 4096, 0.0, 3),
                                                        (10001, 1023, 0.95, 2), (700, 8192, 0.5, 1),
-                                                       (9000, 2048, 0.25, 1), (257, 256, 0.9, 2)])
+                                                       (9000, 2048, 0.25, 1), (257, 256, 0.9, 2), (50, 1, 0.0, 1)])
 def test_welch_psd_equals_scipy_welch(n, length, overlap, columns):
     """welch_psd is written out in numpy; scipy.signal.welch with the same settings is the reference (odd and
     even lengths, a window longer than the data, overlaps from 0 to 0.95, several columns)."""

@@ -135,6 +135,21 @@ def test_direct_executor_skips_entities_a_callback_destroyed_and_runs_tasks(ros_
         while not task.done() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
         assert task.result() == 42
+        passes = executor.passes
+        executor.spin_once(timeout_sec=0.01)  # the task is done: the direct passes resume
+        assert executor.passes == passes + 1
+
+        async def tick() -> None:  # a coroutine callback: rclpy's path runs it, while it exists
+            fired.append("coroutine")
+
+        coroutine_timer = node.create_timer(0.01, tick)
+        deadline = time.monotonic() + 5
+        while "coroutine" not in fired and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert "coroutine" in fired and executor.passes == passes + 1
+        node.destroy_timer(coroutine_timer)
+        executor.spin_once(timeout_sec=0.01)
+        assert executor.passes == passes + 2
         with pytest.raises(ValueError, match="max_per_subscription"):
             DirectExecutor(context=context, max_per_subscription=0)
     finally:
