@@ -68,8 +68,9 @@ def test_ros2run_lookup_starts_the_node_and_data_arrives(workspace, launch, ros_
     exe = prefix / "lib" / "gear_dynamics_ros" / "sim_node"
     assert os.access(exe, os.X_OK)
     sim, probe = launch(command=[str(exe)], env=env)
-    # a fresh install compiles the numba kernels once (cached afterwards): allow for it
-    probe.spin_until(lambda: probe.sample_count() > 5000, 120, "5000 samples from the colcon-installed node", sim)
+    # a fresh install compiles the numba kernels once (cached afterwards): allow for it; that took 60-110 s on
+    # this machine, more than 120 s on a loaded day
+    probe.spin_until(lambda: probe.sample_count() > 5000, 480, "5000 samples from the colcon-installed node", sim)
     assert probe.descriptions and probe.descriptions[-1]["columns"][1] == "x_s1p1"
     imported = subprocess.run([sys.executable, "-c", "import gear_dynamics_ros; print(gear_dynamics_ros.__file__)"],
                               env=env, capture_output=True, text=True, check=True, cwd=workspace).stdout
