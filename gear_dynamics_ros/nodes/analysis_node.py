@@ -60,7 +60,7 @@ from ..analysis.rolling import (
 )
 from ..model.parameters import ParameterError
 from . import messages
-from .descriptors import TYPE_NAMES, descriptor
+from .descriptors import descriptor, type_refusal
 from .mcap_recording import (
     DATA_QOS,
     DEFAULT_QOS,
@@ -71,6 +71,7 @@ from .mcap_recording import (
     McapRecording,
     allowed_text,
     check_value,
+    read_only_refusal,
 )
 from .mcap_recording import type_name as _type_name
 from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
@@ -394,11 +395,10 @@ class AnalysisNode(McapRecording, Node):
             if name not in SETTINGS_BY_NAME and name not in NODE_PARAMETERS:
                 continue  # rclpy's own (use_sim_time, ...)
             if self.describe_parameter(name).read_only:
-                return (f"{name} is read-only at runtime (it fixes the recording's files); restart the node "
-                        "with the new value"), {}, {}
-            expected = self.describe_parameter(name).type
-            if p.type_.value != expected:
-                return f"{name} = {p.value!r}: wrong type {p.type_.name}; allowed: {TYPE_NAMES.get(expected)}", {}, {}
+                return read_only_refusal(name), {}, {}
+            reason = type_refusal(p, self.describe_parameter(name).type)
+            if reason:
+                return reason, {}, {}
             if name in SETTINGS_BY_NAME:
                 analysis[name] = list(p.value) if SETTINGS_BY_NAME[name].kind == "str[]" else p.value
             else:

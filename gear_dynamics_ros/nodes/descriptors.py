@@ -16,6 +16,13 @@ PARAMETER_TYPES = {
 TYPE_NAMES = {v: k for k, v in PARAMETER_TYPES.items()}
 
 
+def type_refusal(param, expected: int) -> str | None:
+    """Why a parameter change of the wrong ROS type (expected: the declared ParameterType) is refused, or None."""
+    if param.type_.value == expected:
+        return None
+    return f"{param.name} = {param.value!r}: wrong type {param.type_.name}; allowed: {TYPE_NAMES.get(expected)}"
+
+
 def descriptor(name: str, kind: str, unit: str, text: str, low: float | None, high: float | None,
                runtime: bool, allowed: str) -> ParameterDescriptor:
     """A descriptor whose description names the unit and whether the value may change at runtime."""

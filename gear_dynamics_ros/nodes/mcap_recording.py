@@ -55,6 +55,11 @@ def type_name(msg_type: type) -> str:
     return f"{module}/msg/{msg_type.__name__}"
 
 
+def read_only_refusal(name: str) -> str:
+    """Why a change of a recording parameter fixed at start-up is refused."""
+    return f"{name} is read-only at runtime (it fixes the recording's files); restart the node with the new value"
+
+
 def allowed_text(name: str, spec: tuple) -> str:
     """What a parameter of a (default, kind, unit, description, low, high, runtime) table allows, in words."""
     _default, kind, unit, _, low, high, _ = spec

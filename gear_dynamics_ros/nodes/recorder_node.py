@@ -41,7 +41,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from ..model.parameters import ParameterError
 from . import messages
-from .descriptors import TYPE_NAMES, descriptor
+from .descriptors import descriptor, type_refusal
 from .mcap_recording import (
     DATA_QOS,
     DEFAULT_QOS,
@@ -52,6 +52,7 @@ from .mcap_recording import (
     McapRecording,
     allowed_text,
     check_value,
+    read_only_refusal,
     type_name,
 )
 from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
@@ -170,11 +171,8 @@ class RecorderNode(McapRecording, Node):
                 continue  # rclpy's own (use_sim_time, ...)
             desc = self.describe_parameter(p.name)
             if desc.read_only:
-                return (f"{p.name} is read-only at runtime (it fixes the recording's files); restart the node "
-                        "with the new value")
-            if p.type_.value != desc.type:
-                return f"{p.name} = {p.value!r}: wrong type {p.type_.name}; allowed: {TYPE_NAMES.get(desc.type)}"
-            reason = check_value(p.name, p.value, RECORD_PARAMETERS[p.name])
+                return read_only_refusal(p.name)
+            reason = type_refusal(p, desc.type) or check_value(p.name, p.value, RECORD_PARAMETERS[p.name])
             if reason:
                 return reason
         return None

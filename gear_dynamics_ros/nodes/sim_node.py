@@ -66,7 +66,7 @@ from ..sensor.accelerometer import AccelerometerSpec
 from ..sensor.chain import SensorChain
 from ..solver.stepper import MeshStepper
 from . import messages
-from .descriptors import TYPE_NAMES, descriptor
+from .descriptors import descriptor, type_refusal
 from .spin import QUIET_PUBLISHER, run_until_signal
 
 NODE_NAME = "sim_node"
@@ -396,9 +396,8 @@ class SimNode(Node):
                     reason = (f"{name} is read-only at runtime (it fixes the model's matrices, the stream layout "
                               "or the scheduling); restart the node with the new value")
                     return reason, {}, {}
-                expected = self.describe_parameter(name).type
-                if p.type_.value != expected:
-                    reason = f"{name} = {p.value!r}: wrong type {p.type_.name}; allowed: {TYPE_NAMES.get(expected)}"
+                reason = type_refusal(p, self.describe_parameter(name).type)
+                if reason:
                     return reason, {}, {}
             if name == "input_speed":
                 reason = self._check_speed(p.value)
