@@ -8,6 +8,7 @@ fast-discovery Fast DDS profile, ROS_LOG_DIR under tmp_path, waits for matching)
 from __future__ import annotations
 
 import json
+import random
 import subprocess
 import sys
 import time
@@ -109,6 +110,40 @@ class AnalysisProbe(Probe):
         future = client.call_async(SetParameters.Request(parameters=list(params)))
         self.until(future.done, 15, "the set_parameters response")
         return future.result().results
+
+
+@pytest.fixture
+def make_inprocess(tmp_path, monkeypatch):
+    """make_inprocess(NodeClass, **parameters) -> a node in this process, in a context of its own, whose
+    /diagnostics publications are kept in node.diagnostics instead; closed and destroyed after the test."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = Context()
+    rclpy.init(context=context, domain_id=random.randint(1, 200))
+    made = []
+
+    def make(node_class, **overrides):
+        node = node_class(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        node.diagnostics = []
+        node._diag_pub.publish = node.diagnostics.append
+        made.append(node)
+        return node
+
+    yield make
+    for node in made:
+        node.close()
+        node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def feed(node, topic: str, data: bytes, stamp_ns: int = 0) -> None:
+    """Serialized bytes into the raw callback of a node's subscription to topic, as the executor would."""
+    sub = next(s for s in node._subs if s.topic_name == topic)
+    sub.callback(data, {"received_timestamp": stamp_ns, "source_timestamp": stamp_ns})
 
 
 @pytest.fixture

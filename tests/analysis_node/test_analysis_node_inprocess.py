@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
-import random
+import time
 
 import numpy as np
 import pytest
+
+from .conftest import feed as _feed
 
 pytestmark = pytest.mark.ros
 
@@ -59,36 +61,10 @@ def _stream_messages(n_batches: int, k0: int = 0):
 
 
 @pytest.fixture
-def make_node(tmp_path, monkeypatch):
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.parameter import Parameter
+def make_node(make_inprocess):
+    from gear_dynamics_ros.nodes.analysis_node import AnalysisNode
 
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    context = Context()
-    rclpy.init(context=context, domain_id=random.randint(1, 200))
-    made = []
-
-    def make(**overrides):
-        from gear_dynamics_ros.nodes.analysis_node import AnalysisNode
-
-        node = AnalysisNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        node.diagnostics = []
-        node._diag_pub.publish = node.diagnostics.append
-        made.append(node)
-        return node
-
-    yield make
-    for node in made:
-        node.close()
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
-
-
-def _feed(node, topic: str, data: bytes) -> None:
-    sub = next(s for s in node._subs if s.topic_name == topic)
-    sub.callback(data, {"received_timestamp": 0, "source_timestamp": 0})
+    return lambda **overrides: make_inprocess(AnalysisNode, **overrides)
 
 
 def _status(node, name: str):
@@ -139,6 +115,9 @@ def test_unwritable_directory_is_an_error_the_analysis_goes_on_and_retry_recover
     assert node._spectrum is not None  # the analysis goes on without the recorder
     assert abs(node._spectrum.peaks["x_r1p1"][0].frequency_hz - 1828.2) <= node._spectrum.bin_hz
 
+    deadline = time.monotonic() + 10  # the writer thread has taken (and dropped) them before the retry below
+    while node._writer.backlog_bytes and time.monotonic() < deadline:
+        time.sleep(0.01)
     blocker.unlink()  # the directory can be made now: the 10 s retry starts a file
     node._retry_recording()
     for b in batches[25:]:

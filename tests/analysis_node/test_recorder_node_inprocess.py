@@ -3,46 +3,25 @@ the runtime switch. (Over DDS, from other processes: test_end_to_end.py.)"""
 
 from __future__ import annotations
 
-import random
+import time
 
 import pytest
 
+from .conftest import feed
 from .test_analysis_node_inprocess import _stream_messages
 
 pytestmark = pytest.mark.ros
 
 
 @pytest.fixture
-def make_recorder(tmp_path, monkeypatch):
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.parameter import Parameter
+def make_recorder(make_inprocess):
+    from gear_dynamics_ros.nodes.recorder_node import RecorderNode
 
-    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    context = Context()
-    rclpy.init(context=context, domain_id=random.randint(1, 200))
-    made = []
-
-    def make(**overrides):
-        from gear_dynamics_ros.nodes.recorder_node import RecorderNode
-
-        node = RecorderNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        node.diagnostics = []
-        node._diag_pub.publish = node.diagnostics.append
-        made.append(node)
-        return node
-
-    yield make
-    for node in made:
-        node.close()
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    return lambda **overrides: make_inprocess(RecorderNode, **overrides)
 
 
 def _feed(node, topic: str, data: bytes) -> None:
-    sub = next(s for s in node._subs if s.topic_name == topic)
-    sub.callback(data, {"received_timestamp": 1, "source_timestamp": 1})
+    feed(node, topic, data, stamp_ns=1)
 
 
 def _recording(node):
@@ -116,6 +95,9 @@ def test_recorder_unwritable_directory_is_reported_and_retry_recovers(make_recor
     desc, batches = _stream_messages(6)
     _feed(node, "/mesh_displacement/description", desc)
     _feed(node, "/mesh_displacement", batches[0])  # nowhere to go: dropped, the node goes on
+    deadline = time.monotonic() + 10  # the writer thread has taken (and dropped) it before the retry below
+    while node._writer.backlog_bytes and time.monotonic() < deadline:
+        time.sleep(0.01)
 
     blocker.unlink()
     node._retry_recording()
