@@ -46,6 +46,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -70,6 +71,8 @@ from .descriptors import descriptor, type_refusal
 from .spin import QUIET_PUBLISHER, run_until_signal
 
 NODE_NAME = "sim_node"
+#: at shutdown, the longest wait for subscribers to acknowledge the data already published (s)
+CLOSE_ACK_S = 2.0
 #: model parameters that may change while the simulation runs
 RUNTIME_MODEL = ("xi", "omega_m", "backlash", "torque_in", "fault_gear", "fault_stage", "fault_planet",
                  "fault_tooth", "fault_severity", "fault_error", "wear_stage", "wear_level")
@@ -578,6 +581,16 @@ class SimNode(Node):
         array = DiagnosticArray(status=statuses)
         array.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(array)
+
+    def close(self) -> None:
+        """Before the node goes (after SIGINT or SIGTERM): give the reliable subscribers up to CLOSE_ACK_S to
+        acknowledge the data published, since DDS drops a writer's unacknowledged samples with the writer; a
+        subscriber a few batches behind (a recorder on a loaded machine) otherwise lost the last ones."""
+        deadline = time.monotonic() + CLOSE_ACK_S
+        for pub in (self._samples_pub, self._poincare_pub, *getattr(self, "_sensor_pubs", {}).values()):
+            left = deadline - time.monotonic()
+            if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                break
 
 
 def main(args: list[str] | None = None) -> int:
