@@ -54,6 +54,14 @@ F_PERIOD, F_RESIDUE, F_STIFFNESS, F_ERROR, F_PHASE = range(5)
 RESYNC_SAMPLES = 64
 assert RESYNC_SAMPLES & (RESYNC_SAMPLES - 1) == 0
 
+# array indices computed from structure tables are made unsigned: numba then skips the negative-index
+# wrap-around (a compare and a conditional move on every access), which in the right-hand side alone
+# took about a third of its time. All arithmetic on them stays unsigned (mixed with int64 numba would
+# make it float).
+U0 = np.uint64(0)
+U1 = np.uint64(1)
+U2 = np.uint64(2)
+
 # counter slots
 C_STEPS, C_TRIALS, C_CROSSINGS, C_GRAZES, C_KICKS = range(5)
 STATUS_OK, STATUS_DIVERGED, STATUS_EVENT_OVERFLOW = 0, 1, 2
@@ -74,10 +82,10 @@ def excitation(c, s, omega, mesh_stage, mesh, ex, point, derivs=True):
     derivs (they serve predictions and kicks, at the start and end of a step, not the middle)."""
     # stage by stage, so that the stage's cos, sin and omega stay in registers (a store into ex could
     # alias them otherwise); mesh_stage is what the meshes of a stage share
-    l = 0
-    nm = mesh.shape[0]
+    l = U0
+    nm = np.uint64(mesh.shape[0])
     while l < nm:
-        n = mesh_stage[l]
+        n = np.uint64(mesh_stage[l])
         cn, sn, wn = c[n], s[n], omega[n]
         while l < nm and mesh_stage[l] == n:
             pre_, pim, kre, kim = mesh[l, PRE], mesh[l, PIM], mesh[l, KRE], mesh[l, KIM]
@@ -88,7 +96,7 @@ def excitation(c, s, omega, mesh_stage, mesh, ex, point, derivs=True):
             if derivs:
                 ex[point, EDD, l] = -wn * wn * e
                 ex[point, KD, l] = -wn * (kre * sn + kim * cn)
-            l += 1
+            l += U1
 
 
 @_inline
@@ -133,8 +141,8 @@ def backlash_g(x, b):
 def _shaft_coupling(u, v, minv, body_offset, planets, shaft, acc, row):
     """The shafts' forces (carrier n to sun n + 1) added to acc[row]; rhs and rhs_frozen share them."""
     for j in range(body_offset.shape[0] - 1):
-        cb = body_offset[j] + planets[j] + 1
-        sb = body_offset[j + 1]
+        cb = np.uint64(body_offset[j] + planets[j] + 1)
+        sb = np.uint64(body_offset[j + 1])
         f = shaft[j, 0] * (u[cb] - u[sb]) + shaft[j, 1] * (v[cb] - v[sb])
         acc[row, cb] -= minv[cb] * f
         acc[row, sb] += minv[sb] * f
@@ -146,15 +154,15 @@ def rhs(u, v, ex, point, mesh, b, minv, acc0, body_offset, planets, mesh_offset,
     already out of acc0). The located scheme uses rhs_frozen."""
     nst = body_offset.shape[0]
     for n in range(nst):
-        sb = body_offset[n]
-        npl = planets[n]
-        cb = sb + npl + 1
-        m0 = mesh_offset[n]
+        sb = np.uint64(body_offset[n])
+        npl = np.uint64(planets[n])
+        cb = sb + npl + U1
+        m0 = np.uint64(mesh_offset[n])
         us, uc, vs, vc = u[sb], u[cb], v[sb], v[cb]
         fsum_s = 0.0
         fsum_c = 0.0
         for i in range(npl):
-            p = sb + 1 + i
+            p = sb + U1 + i
             ls = m0 + i
             lr = m0 + npl + i
             up, vp = u[p], v[p]
@@ -198,15 +206,15 @@ def rhs_frozen(u, v, pre, point, minv, acc0, body_offset, planets, mesh_offset, 
     """rhs with frozen contact modes from the table of fill_frozen (fewer loads per mesh)."""
     nst = body_offset.shape[0]
     for n in range(nst):
-        sb = body_offset[n]
-        npl = planets[n]
-        cb = sb + npl + 1
-        m0 = mesh_offset[n]
+        sb = np.uint64(body_offset[n])
+        npl = np.uint64(planets[n])
+        cb = sb + npl + U1
+        m0 = np.uint64(mesh_offset[n])
         us, uc, vs, vc = u[sb], u[cb], v[sb], v[cb]
         fsum_s = 0.0
         fsum_c = 0.0
         for i in range(npl):
-            p = sb + 1 + i
+            p = sb + U1 + i
             ls = m0 + i
             lr = m0 + npl + i
             up, vp = u[p], v[p]
@@ -226,13 +234,13 @@ def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, rx, xd, rx
     arrays: a row view made per call costs reference counting)."""
     nst = body_offset.shape[0]
     for n in range(nst):
-        sb = body_offset[n]
-        npl = planets[n]
-        cb = sb + npl + 1
-        m0 = mesh_offset[n]
+        sb = np.uint64(body_offset[n])
+        npl = np.uint64(planets[n])
+        cb = sb + npl + U1
+        m0 = np.uint64(mesh_offset[n])
         us, uc, vs, vc = u[sb], u[cb], v[sb], v[cb]
         for i in range(npl):
-            p = sb + 1 + i
+            p = sb + U1 + i
             ls, lr = m0 + i, m0 + npl + i
             up, vp = u[p], v[p]
             es, eds, er, edr = ex[point, E, ls], ex[point, ED, ls], ex[point, E, lr], ex[point, ED, lr]
@@ -242,10 +250,10 @@ def mesh_state(u, v, ex, point, body_offset, planets, mesh_offset, x, rx, xd, rx
             xd[rxd, lr] = vp - vc - edr
     nm = mesh_offset[nst - 1] + 2 * planets[nst - 1]
     for j in range(nst - 1):
-        cb = body_offset[j] + planets[j] + 1
-        sb = body_offset[j + 1]
-        x[rx, nm + j] = u[cb] - u[sb]
-        xd[rxd, nm + j] = v[cb] - v[sb]
+        cb = np.uint64(body_offset[j] + planets[j] + 1)
+        sb = np.uint64(body_offset[j + 1])
+        x[rx, np.uint64(nm + j)] = u[cb] - u[sb]
+        xd[rxd, np.uint64(nm + j)] = v[cb] - v[sb]
 
 
 @_inline
@@ -335,12 +343,12 @@ def mesh_accel(a, ex, point, body_offset, planets, mesh_offset, xdd):
     """d2xbar/dtau2 of the meshes from body accelerations a."""
     nst = body_offset.shape[0]
     for n in range(nst):
-        sb = body_offset[n]
-        npl = planets[n]
-        cb = sb + npl + 1
-        m0 = mesh_offset[n]
+        sb = np.uint64(body_offset[n])
+        npl = np.uint64(planets[n])
+        cb = sb + npl + U1
+        m0 = np.uint64(mesh_offset[n])
         for i in range(npl):
-            p = sb + 1 + i
+            p = sb + U1 + i
             ls, lr = m0 + i, m0 + npl + i
             xdd[ls] = a[sb] - a[p] - a[cb] - ex[point, EDD, ls]
             xdd[lr] = a[p] - a[cb] - ex[point, EDD, lr]
@@ -542,8 +550,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     for n in range(nst):
         rot[0, n] = math.cos(0.5 * omega[n] * h_nom)
         rot[1, n] = math.sin(0.5 * omega[n] * h_nom)
-    ps = ex_valid[1]  # the excitation rows of a step's start and end take turns (0 and 2; MID is 1)
-    pe = 2 - ps
+    ps = np.uint64(ex_valid[1])  # the excitation rows of a step's start and end take turns (0 and 2; MID is 1)
+    pe = U2 - ps
     pre_ok = False  # pre[ps] holds the frozen-mode table of the current modes
     x0_ok = False  # x0, xd0 hold the mesh state at the start of the step
     if ex_valid[0] == 0:  # otherwise ex[ps] is the last call's end: the same as one call throughout
