@@ -33,10 +33,12 @@ every mesh.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numba as nb
 import numpy as np
+from numba.core import config as numba_config
 
 TWO_PI = 2.0 * math.pi
 START, MID, END = 0, 1, 2
@@ -67,6 +69,26 @@ C_STEPS, C_TRIALS, C_CROSSINGS, C_GRAZES, C_KICKS = range(5)
 STATUS_OK, STATUS_DIVERGED, STATUS_EVENT_OVERFLOW = 0, 1, 2
 # contact handling: plain RK4 on g(x); frozen modes with steps cut at located crossings
 METHOD_PLAIN, METHOD_LOCATE = 0, 1
+
+
+
+@contextlib.contextmanager
+def without_loop_vectorizer():
+    """Compile (or load) kernels inside this block without LLVM's loop vectorizer.
+
+    The kernel's loops run over 11-22 bodies or meshes. There the vectorizer's runtime overlap
+    checks between a dozen arrays cost more than the vector loop saves: advance ran 7-8 % faster
+    without it, with bitwise-identical results. numba reads the flag when it builds a function's
+    optimisation passes, so it matters only while something compiles; the effect is process-wide
+    for that moment, and on speed only.
+    """
+    old = numba_config.LOOP_VECTORIZE
+    numba_config.LOOP_VECTORIZE = 0
+    try:
+        yield
+    finally:
+        numba_config.LOOP_VECTORIZE = old
+
 
 # fused multiply-add and reciprocal flags only: they keep NaN and inf semantics,
 # which the divergence guard relies on

@@ -365,16 +365,18 @@ class MeshStepper:
         out_cs = np.empty((2, n_samples, self.params.num_stages))
         out_turns = np.empty((n_samples, self.params.num_stages), dtype=np.int64)
         w = self._work
-        done, n_ev, status = kernel.advance(
-            n_samples, self.sub_steps, self.dtau_sample, self.sample_index, self.tau, self.u, self.v,
-            self.phase, self._c, self._s, self.mode, self._act, self._off, self._method,
-            self._backlash, self._mesh, self._mesh_stage, self._omega, self._minv, self._acc0,
-            self._body_offset, self._planets, self._mesh_offset, self._shaft,
-            w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], w["pre"], self._counters, MAX_SPLITS_PER_STEP,
-            out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
-            self.turns, out_phase, out_turns, self._fault, max(self.switch_window, MIN_SWITCH_WINDOW) * self.step,
-            self._kick_dir, self._kick_damp, self._ex_valid, out_cs,
-        )
+        with kernel.without_loop_vectorizer():  # compiled (once) without it: see there
+            done, n_ev, status = kernel.advance(
+                n_samples, self.sub_steps, self.dtau_sample, self.sample_index, self.tau, self.u, self.v,
+                self.phase, self._c, self._s, self.mode, self._act, self._off, self._method,
+                self._backlash, self._mesh, self._mesh_stage, self._omega, self._minv, self._acc0,
+                self._body_offset, self._planets, self._mesh_offset, self._shaft,
+                w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], w["pre"], self._counters,
+                MAX_SPLITS_PER_STEP,
+                out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
+                self.turns, out_phase, out_turns, self._fault, max(self.switch_window, MIN_SWITCH_WINDOW) * self.step,
+                self._kick_dir, self._kick_damp, self._ex_valid, out_cs,
+            )
         self._sync_stats()
         # No per-call clean-up of the rigid velocity: A^T f has no rigid component, so
         # only round-off can put one there, and touching the state here would make
