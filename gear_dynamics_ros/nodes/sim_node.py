@@ -215,6 +215,7 @@ class SimNode(Node):
         self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10,
                                                                             event_callbacks=QUIET_PUBLISHER)
         self._sensor = None
+        self._sensor_pubs: dict = {}  # name -> publisher, with the sensor outputs
         if self._node["sensor_outputs"]:
             spec = AccelerometerSpec(
                 angle=self._node["accelerometer_angle"], path_width=self._node["accelerometer_path_width"],
@@ -587,7 +588,7 @@ class SimNode(Node):
         acknowledge the data published, since DDS drops a writer's unacknowledged samples with the writer; a
         subscriber a few batches behind (a recorder on a loaded machine) otherwise lost the last ones."""
         deadline = time.monotonic() + CLOSE_ACK_S
-        for pub in (self._samples_pub, self._poincare_pub, *getattr(self, "_sensor_pubs", {}).values()):
+        for pub in (self._samples_pub, self._poincare_pub, *self._sensor_pubs.values()):
             left = deadline - time.monotonic()
             if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
                 break
