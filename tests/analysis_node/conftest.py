@@ -146,6 +146,13 @@ def feed(node, topic: str, data: bytes, stamp_ns: int = 0) -> None:
     sub.callback(data, {"received_timestamp": stamp_ns, "source_timestamp": stamp_ns})
 
 
+def wait_for_writer(node, timeout_s: float = 10.0) -> None:
+    """Until the node's writer thread has taken everything fed so far (written, or dropped while failing)."""
+    deadline = time.monotonic() + timeout_s
+    while node._writer.backlog_bytes and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
 @pytest.fixture
 def nodes(ros_env):  # noqa: F811 (the imported fixture)
     """nodes(sim_args, analysis_args, recorder_args=None) -> (sim, analysis, probe); with recorder_args a

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
 
 from .conftest import feed as _feed
+from .conftest import wait_for_writer
 
 pytestmark = pytest.mark.ros
 
@@ -115,9 +115,7 @@ def test_unwritable_directory_is_an_error_the_analysis_goes_on_and_retry_recover
     assert node._spectrum is not None  # the analysis goes on without the recorder
     assert abs(node._spectrum.peaks["x_r1p1"][0].frequency_hz - 1828.2) <= node._spectrum.bin_hz
 
-    deadline = time.monotonic() + 10  # the writer thread has taken (and dropped) them before the retry below
-    while node._writer.backlog_bytes and time.monotonic() < deadline:
-        time.sleep(0.01)
+    wait_for_writer(node)  # taken (and dropped) by the writer thread before the retry below
     blocker.unlink()  # the directory can be made now: the 10 s retry starts a file
     node._retry_recording()
     for b in batches[25:]:

@@ -3,11 +3,10 @@ the runtime switch. (Over DDS, from other processes: test_end_to_end.py.)"""
 
 from __future__ import annotations
 
-import time
 
 import pytest
 
-from .conftest import feed
+from .conftest import feed, wait_for_writer
 from .test_analysis_node_inprocess import _stream_messages
 
 pytestmark = pytest.mark.ros
@@ -95,9 +94,7 @@ def test_recorder_unwritable_directory_is_reported_and_retry_recovers(make_recor
     desc, batches = _stream_messages(6)
     _feed(node, "/mesh_displacement/description", desc)
     _feed(node, "/mesh_displacement", batches[0])  # nowhere to go: dropped, the node goes on
-    deadline = time.monotonic() + 10  # the writer thread has taken (and dropped) it before the retry below
-    while node._writer.backlog_bytes and time.monotonic() < deadline:
-        time.sleep(0.01)
+    wait_for_writer(node)  # taken (and dropped) by the writer thread before the retry below
 
     blocker.unlink()
     node._retry_recording()
