@@ -537,6 +537,19 @@ def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, p
         apply_faults(ex, pe, h, phase, turns, omega, mesh_stage, fault)
 
 
+# Sites where speed does not matter (the start of a call, Poincare events, the resynchronisation every
+# RESYNC_SAMPLES, plain RK4, locating a crossing) call these compiled functions instead of inlining the
+# helper there: numba's inlining, not LLVM, is where most of advance's compile time goes, and it repeats
+# for every site (about 110 s -> 60-77 s for the first compile; the run time stayed within 1-4 %, outputs
+# bitwise identical).
+_rk4_outlined = _jit(rk4.py_func)
+_prepare_outlined = _jit(_prepare.py_func)
+_excitation_outlined = _jit(excitation.py_func)
+_apply_faults_outlined = _jit(apply_faults.py_func)
+_mesh_state_outlined = _jit(mesh_state.py_func)
+_crossing_outlined = _jit(_crossing.py_func)
+
+
 @_jit
 def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c, s, mode, act, off, method, b,
             mesh, mesh_stage, omega, minv, acc0, body_offset, planets, mesh_offset, shaft,
@@ -577,9 +590,9 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     pre_ok = False  # pre[ps] holds the frozen-mode table of the current modes
     x0_ok = False  # x0, xd0 hold the mesh state at the start of the step
     if ex_valid[0] == 0:  # otherwise ex[ps] is the last call's end: the same as one call throughout
-        excitation(c, s, omega, mesh_stage, mesh, ex, ps)
+        _excitation_outlined(c, s, omega, mesh_stage, mesh, ex, ps)
         if faulty:
-            apply_faults(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
+            _apply_faults_outlined(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
         ex_valid[0] = 1
     cand = np.empty(nm, dtype=np.int64)  # meshes that change contact at the end of the step
     cand_mode = np.empty(nm, dtype=np.int64)
@@ -607,10 +620,10 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 early = False
                 if method == METHOD_PLAIN:
                     hs = h
-                    _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns, fault,
-                             faulty, pe)
-                    rk4(h, u, v, ex, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
-                        pre, False, w4, w6, w7, w5, ps, pe)
+                    _prepare_outlined(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns,
+                                      fault, faulty, pe)
+                    _rk4_outlined(h, u, v, ex, mesh, False, b, minv, acc0, body_offset, planets, mesh_offset, shaft, w,
+                                  pre, False, w4, w6, w7, w5, ps, pe)
                     counters[C_TRIALS] += 1
                 else:
                     # end the step where the quadratic Taylor prediction of a mesh changes contact
@@ -650,8 +663,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                             if _gap(x1[l], mode[l], b) <= abs(xd1[l]) * window:
                                 nmode, sig = _exit(x1[l], xd1[l], mode[l], b, window)
                                 if nmode == 2:
-                                    f, _ = _crossing(x0[l], xd0[l], x1[l], xd1[l], hs, mode[l], _region(x1[l], b), b,
-                                                     0.0)
+                                    f, _ = _crossing_outlined(x0[l], xd0[l], x1[l], xd1[l], hs, mode[l],
+                                                              _region(x1[l], b), b, 0.0)
                                     if f < frac:
                                         frac, which = f, l
                                 elif nmode != mode[l]:
@@ -676,8 +689,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                                     cand_sig[kept] = sig
                                     kept += 1
                                 elif cand_sig[i] > 0.0:  # crossed, but not cleanly: locate it
-                                    f, _ = _crossing(x0[l], xd0[l], x1[l], xd1[l], hs, mode[l], _region(x1[l], b), b,
-                                                     0.0)
+                                    f, _ = _crossing_outlined(x0[l], xd0[l], x1[l], xd1[l], hs, mode[l],
+                                                              _region(x1[l], b), b, 0.0)
                                     if f < frac:
                                         frac, which = f, l
                             n_cand = kept
@@ -779,15 +792,13 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 turns[0] += 1
                 c[0] = 1.0
                 s[0] = 0.0
-                excitation(c, s, omega, mesh_stage, mesh, ex, ps)
+                _excitation_outlined(c, s, omega, mesh_stage, mesh, ex, ps)
                 if faulty:
-                    apply_faults(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
+                    _apply_faults_outlined(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
                 if n_ev < ev_tau.shape[0]:
                     ev_tau[n_ev] = st[0]
-                    if early:
-                        mesh_state(w8, w9, ex, ps, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
-                    else:
-                        mesh_state(u, v, ex, ps, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
+                    ru, rv = (w8, w9) if early else (u, v)
+                    _mesh_state_outlined(ru, rv, ex, ps, body_offset, planets, mesh_offset, ev_x, n_ev, ev_xd, n_ev)
                     n_ev += 1
                 else:
                     status = STATUS_EVENT_OVERFLOW
@@ -808,19 +819,17 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             for n in range(nst):
                 c[n] = math.cos(phase[n])
                 s[n] = math.sin(phase[n])
-            excitation(c, s, omega, mesh_stage, mesh, ex, ps)
+            _excitation_outlined(c, s, omega, mesh_stage, mesh, ex, ps)
             if faulty:
-                apply_faults(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
+                _apply_faults_outlined(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
         out_tau[k] = st[0]
         for n in range(nst):  # mesh phase = 2 pi turns + phase: which tooth is in mesh, where the carrier is
             out_phase[k, n] = phase[n]
             out_cs[0, k, n] = c[n]  # cos and sin of the phase, as the excitation used them
             out_cs[1, k, n] = s[n]
             out_turns[k, n] = turns[n]
-        if early:
-            mesh_state(w8, w9, ex, ps, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
-        else:
-            mesh_state(u, v, ex, ps, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
+        ru, rv = (w8, w9) if early else (u, v)  # one inlined site, not two
+        mesh_state(ru, rv, ex, ps, body_offset, planets, mesh_offset, out_x, k, out_xd, k)
         for l in range(out_x.shape[1]):
             if not (abs(out_x[k, l]) <= divergence_limit and abs(out_xd[k, l]) <= divergence_limit):
                 return k + 1, n_ev, STATUS_DIVERGED
