@@ -1,6 +1,6 @@
 """Solver benchmark: steps/s, real-time factor at 51.2 kHz, and the ratio against scipy.
 
-Run: .venv/bin/python bench/bench_solver.py [--seconds 1.0] [--scipy-periods 200]
+Run: .venv/bin/python bench/bench_solver.py [--seconds 1.0] [--scipy-periods 200] [--repeats 7]
 All figures come from one run on one thread; the machine is shared, so the
 ratios (not the absolute times) are what to compare between machines.
 """
@@ -28,16 +28,17 @@ from gear_dynamics_ros.solver.stepper import MeshStepper
 PAPER = ROOT / "config" / "paper.yaml"
 
 
-def best_of(fn, repeats: int) -> float:
-    best = math.inf
+def timings(fn, repeats: int) -> np.ndarray:
+    walls = []
     for _ in range(repeats):
         start = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+        walls.append(time.perf_counter() - start)
+    return np.array(walls)
 
 
-def run_stepper(assignments: list[str], n_samples: int) -> tuple[float, MeshStepper]:
+def run_stepper(assignments: list[str], n_samples: int, repeats: int) -> tuple[np.ndarray, MeshStepper]:
+    """Wall times of `repeats` runs over n_samples from the same start, and the stepper after the last."""
     st = MeshStepper(load_parameters([PAPER], assignments))
     st.advance(2)  # compile or load the cached kernel
 
@@ -46,13 +47,15 @@ def run_stepper(assignments: list[str], n_samples: int) -> tuple[float, MeshStep
         st._counters[:] = 0
         st.advance(n_samples)
 
-    return best_of(go, 3), st
+    return timings(go, repeats), st
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=1.0, help="simulated span for the real-time factor, s")
     parser.add_argument("--scipy-periods", type=float, default=200, help="span of the scipy comparison, mesh periods")
+    # the machine's speed changes within minutes: the best run shows the kernel, the median what a user meets
+    parser.add_argument("--repeats", type=int, default=7, help="runs of each configuration (best and median shown)")
     args = parser.parse_args()
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
@@ -67,20 +70,23 @@ def main() -> None:
     ):
         probe = MeshStepper(load_parameters([PAPER], sets))
         n = round(args.seconds * probe.sample_rate)
-        wall, st = run_stepper(sets, n)
-        rtf = args.seconds / wall
-        rows.append((label, st.step, st.stats.trials / wall, st.stats.trials / (n * st.sub_steps), rtf))
-    print("\n| configuration | step (tau) | RK4 steps/s | RK4 steps per nominal step | real-time factor at 51.2 kHz |")
+        walls, st = run_stepper(sets, n, args.repeats)
+        best, median = walls.min(), float(np.median(walls))
+        rows.append((label, st.step, st.stats.trials / best, st.stats.trials / (n * st.sub_steps),
+                     args.seconds / best, args.seconds / median))
+    print(f"\n| configuration | step (tau) | RK4 steps/s (best) | RK4 steps per nominal step "
+          f"| real-time factor at 51.2 kHz, best / median of {args.repeats} |")
     print("|---|---|---|---|---|")
-    for label, h, sps, ratio, rtf in rows:
-        print(f"| {label} | {h:.4f} | {sps / 1e6:.2f} M | {ratio:.2f} | {rtf:.2f} |")
+    for label, h, sps, ratio, rtf_best, rtf_median in rows:
+        print(f"| {label} | {h:.4f} | {sps / 1e6:.2f} M | {ratio:.2f} | {rtf_best:.2f} / {rtf_median:.2f} |")
 
     # the same span with scipy's RK45 (rtol 1e-6) on the independent numpy right-hand side
     ref = reference_model.build(reference_model.load_params(PAPER))
     probe = MeshStepper(load_parameters([PAPER]))
     n = math.ceil(args.scipy_periods * probe.mesh_period / probe.dtau_sample)
     tau = probe.dtau_sample * np.arange(1, n + 1)
-    wall_ours, st = run_stepper([], n)
+    walls_ours, st = run_stepper([], n, args.repeats)
+    wall_ours, wall_ours_median = walls_ours.min(), float(np.median(walls_ours))
     ours = st
     ours.reset()
     block = ours.advance(n)
@@ -96,8 +102,10 @@ def main() -> None:
     diff = np.abs(x_scipy - block.x).max()
     print(f"\nscipy solve_ivp RK45 (rtol 1e-6, atol 1e-9), {args.scipy_periods:g} periods = {tau[-1]:.1f} tau: "
           f"{wall_scipy:.2f} s, {sol.nfev} right-hand-side calls")
-    print(f"gear_dynamics_ros default on the same span: {wall_ours * 1e3:.2f} ms")
-    print(f"speed ratio (scipy RK45 / this project): {wall_scipy / wall_ours:.0f}x; max |x_RK45 - x_ours| = {diff:.1e}")
+    print(f"gear_dynamics_ros default on the same span: {wall_ours * 1e3:.2f} ms best, "
+          f"{wall_ours_median * 1e3:.2f} ms median of {args.repeats}")
+    print(f"speed ratio (scipy RK45, one run / this project): {wall_scipy / wall_ours:.0f}x against the best, "
+          f"{wall_scipy / wall_ours_median:.0f}x against the median; max |x_RK45 - x_ours| = {diff:.1e}")
 
 
 if __name__ == "__main__":
