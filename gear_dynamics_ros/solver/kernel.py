@@ -71,7 +71,6 @@ STATUS_OK, STATUS_DIVERGED, STATUS_EVENT_OVERFLOW = 0, 1, 2
 METHOD_PLAIN, METHOD_LOCATE = 0, 1
 
 
-
 @contextlib.contextmanager
 def without_loop_vectorizer():
     """Compile (or load) kernels inside this block without LLVM's loop vectorizer.
@@ -540,14 +539,20 @@ def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, p
 # Sites where speed does not matter (the start of a call, Poincare events, the resynchronisation every
 # RESYNC_SAMPLES, plain RK4, locating a crossing) call these compiled functions instead of inlining the
 # helper there: numba's inlining, not LLVM, is where most of advance's compile time goes, and it repeats
-# for every site (about 110 s -> 60-77 s for the first compile; the run time stayed within 1-4 %, outputs
-# bitwise identical).
+# for every site (first compile about 101-116 s -> 60-85 s; run time within 1-5 %, outputs bitwise
+# identical).
 _rk4_outlined = _jit(rk4.py_func)
 _prepare_outlined = _jit(_prepare.py_func)
-_excitation_outlined = _jit(excitation.py_func)
-_apply_faults_outlined = _jit(apply_faults.py_func)
 _mesh_state_outlined = _jit(mesh_state.py_func)
 _crossing_outlined = _jit(_crossing.py_func)
+
+
+@_jit
+def excitation_at_phase(c, s, omega, mesh_stage, mesh, ex, point, phase, turns, fault, faulty):
+    """ex[point] at the present phases (cos c, sin s), tooth faults included when faulty."""
+    excitation(c, s, omega, mesh_stage, mesh, ex, point)
+    if faulty:
+        apply_faults(ex, point, 0.0, phase, turns, omega, mesh_stage, fault)
 
 
 @_jit
@@ -590,9 +595,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     pre_ok = False  # pre[ps] holds the frozen-mode table of the current modes
     x0_ok = False  # x0, xd0 hold the mesh state at the start of the step
     if ex_valid[0] == 0:  # otherwise ex[ps] is the last call's end: the same as one call throughout
-        _excitation_outlined(c, s, omega, mesh_stage, mesh, ex, ps)
-        if faulty:
-            _apply_faults_outlined(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
+        excitation_at_phase(c, s, omega, mesh_stage, mesh, ex, ps, phase, turns, fault, faulty)
         ex_valid[0] = 1
     cand = np.empty(nm, dtype=np.int64)  # meshes that change contact at the end of the step
     cand_mode = np.empty(nm, dtype=np.int64)
@@ -792,9 +795,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 turns[0] += 1
                 c[0] = 1.0
                 s[0] = 0.0
-                _excitation_outlined(c, s, omega, mesh_stage, mesh, ex, ps)
-                if faulty:
-                    _apply_faults_outlined(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
+                excitation_at_phase(c, s, omega, mesh_stage, mesh, ex, ps, phase, turns, fault, faulty)
                 if n_ev < ev_tau.shape[0]:
                     ev_tau[n_ev] = st[0]
                     ru, rv = (w8, w9) if early else (u, v)
@@ -819,9 +820,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             for n in range(nst):
                 c[n] = math.cos(phase[n])
                 s[n] = math.sin(phase[n])
-            _excitation_outlined(c, s, omega, mesh_stage, mesh, ex, ps)
-            if faulty:
-                _apply_faults_outlined(ex, ps, 0.0, phase, turns, omega, mesh_stage, fault)
+            excitation_at_phase(c, s, omega, mesh_stage, mesh, ex, ps, phase, turns, fault, faulty)
         out_tau[k] = st[0]
         for n in range(nst):  # mesh phase = 2 pi turns + phase: which tooth is in mesh, where the carrier is
             out_phase[k, n] = phase[n]

@@ -172,10 +172,9 @@ class MeshStepper:
     def mesh_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Current xbar and dxbar/dtau."""
         nc = self.train.num_coordinates
-        x, xd = np.empty(nc), np.empty(nc)
         ex = np.empty_like(self._work["ex"])  # not the kernel's: its START carries over between calls
-        kernel.excitation(self._c, self._s, self._omega, self._mesh_stage, self._mesh, ex, kernel.START)
-        kernel.apply_faults(ex, kernel.START, 0.0, self.phase, self.turns, self._omega, self._mesh_stage, self._fault)
+        kernel.excitation_at_phase(self._c, self._s, self._omega, self._mesh_stage, self._mesh, ex, kernel.START,
+                                   self.phase, self.turns, self._fault, True)  # rows without a fault are skipped
         x, xd = np.empty((1, nc)), np.empty((1, nc))
         kernel.mesh_state(self.u, self.v, ex, kernel.START, self._body_offset, self._planets, self._mesh_offset,
                           x, 0, xd, 0)
