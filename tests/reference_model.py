@@ -9,7 +9,8 @@ dimensionless as ubar = u / b_c with tau = w_d t as time, removes the rigid mode
 by M-orthogonal projection of the acceleration (section 2), and reports the
 mesh coordinates xbar = A ubar - ebar(tau) and their tau-derivatives.
 
-Only numpy, scipy and pyyaml; no ROS, no numba. Written for clarity, not speed.
+Only numpy, scipy and pyyaml; no ROS, no numba. Written for clarity; the right-hand
+side forms its constant matrices once, since the suite calls it millions of times.
 
 Usage as a script:
     /tmp/venv/bin/python tests/reference_model.py [path/to/preset.yaml]
@@ -309,30 +310,48 @@ class Reference:
         Dimensional: M u_tt = T - A^T f, f_l = k_l g(x_l) + c_l x_l,t.
         With x = b_c xbar, x_t = w_d b_c xbar', g(x) = b_c gbar(xbar):
             f = b_c (k gbar(xbar) + c w_d xbar')
-            ubar'' = (1 / (w_d^2 b_c)) M^-1 (T - A^T f)
+            ubar'' = P (1 / (w_d^2 b_c)) M^-1 (T - A^T f)
+        with P the M-orthogonal projection that removes the rigid mode (section 2).
+        The linear maps that do not change with the state are formed once here, so a
+        call does only what depends on tau and y (scipy calls it about 7500 times per
+        mesh period at rtol 1e-10).
         """
-        A, M, nb = self.A, self.M, self.n_bodies
+        A, M, nb, nc = self.A, self.M, self.n_bodies, self.n_coords
         b_c, w_d = self.b_c, self.w_d
-        c = self._damping(xi)
         bbar = float(backlash)
-        is_mesh = self.is_mesh
-        T = self.T
         scale = 1.0 / (w_d * w_d * b_c)
-
-        def gbar(x):
-            # section 3, Eq. 7: dead zone of half width bbar on meshes; shafts linear
-            dz = np.where(x > bbar, x - bbar, np.where(x < -bbar, x + bbar, 0.0))
-            return np.where(is_mesh, dz, x)
+        # meshes come first, shafts after them (the channel order of section 2)
+        nm = int(self.is_mesh.sum())
+        assert self.is_mesh[:nm].all() and not self.is_mesh[nm:].any()
+        # section 2: P a = a - v (v . M a) / (v . M v)
+        P = np.eye(nb) - np.outer(self.v, self.v * M) / self._vMv
+        a_load = P @ (scale * self.T / M)                 # section 4: constant external torques
+        G = P @ ((scale * b_c) * (A.T / M[:, None]))      # mesh and shaft forces fbar -> ubar''
+        cw = self._damping(xi) * w_d                      # section 4: viscous term, always on
+        AA = np.zeros((2 * nc, 2 * nb))                   # [A u, A u'] from y in one product
+        AA[:nc, :nb] = A
+        AA[nc:, nb:] = A
+        # section 3 with phase Omega_n tau: one sine gives, per mesh, ebar = E sin(ph + phi_e),
+        # ebar' = E Omega cos(ph + phi_e), and per coordinate k - k_m = k_a cos(ph + phi_k)
+        om = self._coord_omega(omega_m)
+        W = np.concatenate([om[:nm], om[:nm], om])
+        Phi = np.concatenate([self.phi_e[:nm], self.phi_e[:nm] + 0.5 * math.pi, self.phi_k + 0.5 * math.pi])
+        Amp = np.concatenate([np.full(nm, self.E), self.E * om[:nm], self.k_a])
+        k_m = self.k_m
+        # section 3, Eq. 7: gbar(x) = x - clip(x, -bbar, bbar) on meshes; a zero-width clip keeps
+        # the shafts linear
+        lo = np.where(self.is_mesh, -bbar, 0.0)
+        hi = np.where(self.is_mesh, bbar, 0.0)
 
         def rhs(tau, y):
-            u, ud = y[:nb], y[nb:]
-            e, e_dot, k = self.excitation(tau, omega_m)
-            x = A @ u - e                     # section 2: x = A u - e
-            xd = A @ ud - e_dot
-            f = b_c * (k * gbar(x) + c * w_d * xd)   # section 4 (viscous term always on)
-            a = scale * (T - A.T @ f) / M
-            a = self._project(a)              # section 2: rigid mode removed
-            return np.concatenate([ud, a])
+            X = AA @ y
+            q = Amp * np.sin(W * tau + Phi)
+            X[:nm] -= q[:nm]                  # x = A u - e (section 2)
+            X[nc:nc + nm] -= q[nm:2 * nm]     # x' = A u' - e'
+            x = X[:nc]
+            g = x - np.minimum(np.maximum(x, lo), hi)
+            a = a_load - G @ ((k_m + q[2 * nm:]) * g + cw * X[nc:])
+            return np.concatenate([y[nb:], a])
 
         return rhs
 
