@@ -138,7 +138,7 @@ def main() -> None:
     fast_key = "achieved real-time factor (simulated s received / wall s) = headroom"
     fast = {name: sorted(runs[name], key=lambda r: float(r[fast_key]))[len(runs[name]) // 2]
             for name in ("plain_fast", "sensor_fast")}
-    print(f"\n# the same, as fast as it goes (realtime:=false), the same subscriber; the median run of each")
+    print("\n# the same, as fast as it goes (realtime:=false), the same subscriber; the median run of each")
     print("| figure | dimensionless stream only | with physical outputs and accelerometers |")
     print("|---|---|---|")
     for k in fast["plain_fast"]:
