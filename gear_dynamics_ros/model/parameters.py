@@ -203,6 +203,14 @@ class GearTrainParameters:
         return validate(merged)
 
 
+def _looks_numeric(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _check_scalar(spec: ParameterSpec, value: Any) -> Any:
     seen = f"{spec.name} = {value!r}"
     base = spec.kind.rstrip("[]")
@@ -217,7 +225,11 @@ def _check_scalar(spec: ParameterSpec, value: Any) -> Any:
             raise ParameterError(f"{seen}: not allowed; allowed: {spec.allowed()}")
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{seen}: wrong type {type(value).__name__}; allowed: {spec.allowed()}")
+        hint = ""
+        if isinstance(value, str) and _looks_numeric(value):
+            # YAML (and ROS 2 parameter files) read nan, inf and the like as text
+            hint = " (read as text: in YAML a quoted number is text, and NaN and infinity are .nan and .inf)"
+        raise ParameterError(f"{seen}: wrong type {type(value).__name__}{hint}; allowed: {spec.allowed()}")
     if base == "int":
         if isinstance(value, float):  # ROS 2 would type 4.0 as a double, so refuse it here too
             raise ParameterError(f"{seen}: not an integer; allowed: {spec.allowed()}")

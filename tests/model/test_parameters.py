@@ -192,6 +192,13 @@ def test_quoted_number_for_float_is_refused():
     refuse(["xi='0.1'"], "xi", "'0.1'", "wrong type", "float")
 
 
+def test_plain_nan_names_the_yaml_spelling():
+    # YAML reads nan and inf as text; the message says how to write them
+    refuse(["xi=nan"], "xi", "'nan'", "wrong type", ".nan and .inf")
+    refuse(["omega_m=-inf"], "omega_m", "'-inf'", ".nan and .inf")
+    refuse(["xi=.nan"], "xi", "nan", "not a finite number")
+
+
 def test_float_for_bool_is_refused():
     refuse(["balance_load=1.0"], "balance_load", "1.0", "wrong type", "true or false")
 
