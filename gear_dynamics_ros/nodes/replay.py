@@ -164,17 +164,20 @@ class Player:
         self.stopped = stopped
         self.published = 0
         self.reports: list[Any] = []
+        self.next_clock = 0.0  # monotonic time of the next /clock message
 
     def _wait_until(self, due: float, wall0: float, start_ns: int) -> bool:
         """Sleep until monotonic time due (publishing /clock meanwhile); False if stopped."""
-        next_clock = time.monotonic()
         while True:
             now = time.monotonic()
             if self.stopped():
                 return False
-            if self.clock_period is not None and now >= next_clock:
+            # the clock's schedule lives across calls: one wait per played message, so a schedule made
+            # per call would publish /clock once per message instead of at the chosen rate
+            if self.clock_period is not None and now >= self.next_clock:
                 self.ros.publish_clock(start_ns + int((now - wall0) * self.rate * 1e9))
-                next_clock = now + self.clock_period
+                self.next_clock = now + self.clock_period
+            next_clock = self.next_clock
             remaining = due - now
             if remaining <= 0:
                 return True

@@ -168,6 +168,9 @@ def test_start_offset_clock_and_latched_state(tmp_path, probe, player):
     assert len(clock) >= 20
     assert start <= clock[0] and max(clock) <= times[-1] + 50_000_000
     assert all(b >= a for a, b in itertools.pairwise(clock))
+    # at 50 Hz, not once more per played message: at rate 1 the stamps are at least one period apart
+    assert min(b - a for a, b in itertools.pairwise(clock)) >= 0.9 * 20_000_000
+    assert len(clock) <= 50 * (times[-1] - start) / 1e9 + 3
 
 
 def test_loop_until_sigterm_and_sigint(tmp_path, probe, player):
