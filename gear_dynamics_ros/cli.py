@@ -98,12 +98,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise ParameterError(f"--periods = {args.periods!r}: allowed: > 0")
         n_samples = int(np.ceil(args.periods * stepper.mesh_period / stepper.dtau_sample - 1e-9))
     transient = int(np.ceil(params.transient_periods * stepper.mesh_period / stepper.dtau_sample - 1e-9))
-    if args.out:  # fail on a bad path before the run, not after it
-        out = Path(args.out)
-        if out.suffix.lower() not in (".npz", ".csv"):
-            raise ParameterError(f"--out {args.out!r}: unknown extension {out.suffix!r}; allowed: .npz, .csv")
-        if not out.parent.exists():
-            raise ParameterError(f"--out {args.out!r}: directory {str(out.parent)!r} does not exist")
+    _check_out(args.out, (".npz", ".csv"))
     stepper.advance(1)  # compile (or load the cached kernel) outside the timing
     stepper.reset()
     start = time.perf_counter()
@@ -192,14 +187,26 @@ def _settings(args: argparse.Namespace, name: str, params):
     return SweepSettings(name, params.transient_periods, args.points, args.channel, args.lyapunov_periods)
 
 
-def _check_out(path: str | None, suffixes: tuple[str, ...]) -> None:
+def _check_out(path: str | None, suffixes: tuple[str, ...], flag: str = "--out") -> None:
+    """Refuse an output path before the run, not after it: wrong extension, no such directory, a
+    directory of that name, or a place that cannot be written (tried by opening the file)."""
     if path is None:
         return
     out = Path(path)
     if out.suffix.lower() not in suffixes:
-        raise ParameterError(f"{path!r}: unknown extension {out.suffix!r}; allowed: {', '.join(suffixes)}")
-    if not out.parent.exists():
-        raise ParameterError(f"{path!r}: directory {str(out.parent)!r} does not exist")
+        raise ParameterError(f"{flag} {path!r}: unknown extension {out.suffix!r}; allowed: {', '.join(suffixes)}")
+    if not out.parent.is_dir():
+        raise ParameterError(f"{flag} {path!r}: directory {str(out.parent)!r} does not exist")
+    if out.is_dir():
+        raise ParameterError(f"{flag} {path!r}: is a directory")
+    existed = out.exists()
+    try:
+        with open(out, "ab"):
+            pass
+    except OSError as err:
+        raise ParameterError(f"{flag} {path!r}: cannot write there: {err.strerror or err}") from None
+    if not existed:
+        out.unlink()
 
 
 def cmd_bifurcate(args: argparse.Namespace) -> int:
@@ -210,7 +217,7 @@ def cmd_bifurcate(args: argparse.Namespace) -> int:
     params = _parameters(args)
     settings = _settings(args, args.param, params)
     _check_out(args.out, (".npz",))
-    _check_out(args.plot, (".png", ".pdf", ".svg"))
+    _check_out(args.plot, (".png", ".pdf", ".svg"), "--plot")
     values = values_between(args.start, args.stop, args.num)
     branches = {"up": [("up", values)], "down": [("down", values[::-1])],
                 "both": [("up", values), ("down", values[::-1])]}[args.direction]
@@ -289,7 +296,7 @@ def cmd_regime_map(args: argparse.Namespace) -> int:
     base = _parameters(args)
     settings = _settings(args, xname, base)
     _check_out(args.out, (".npz",))
-    _check_out(args.plot, (".png", ".pdf", ".svg"))
+    _check_out(args.plot, (".png", ".pdf", ".svg"), "--plot")
     progress = Progress(len(xv) * len(yv), "regime-map")
     labels: list[str] = []
     codes = np.zeros((len(yv), len(xv)), dtype=int)
@@ -451,6 +458,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except RuntimeError as err:
         print(f"gear-dynamics: {err}", file=sys.stderr)
+        return 1
+    except OSError as err:  # a write that failed after the checks (a full disk, say)
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"gear-dynamics: error: {where}{err.strerror or err}", file=sys.stderr)
         return 1
 
 

@@ -158,6 +158,56 @@ def test_missing_output_directory_exits_2(tmp_path):
     assert "no_such_dir" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.parametrize("make", ["directory", "read_only_dir", "under_a_file"])
+def test_unwritable_output_exits_2_before_the_run(tmp_path, make):
+    if make == "directory":
+        out = tmp_path / "run.npz"
+        out.mkdir()
+    elif make == "read_only_dir":
+        # /proc refuses new files even to root, which a chmod would not
+        out = Path("/proc") / "gear_dynamics_test_run.npz"
+    else:
+        (tmp_path / "plain_file").write_text("")
+        out = tmp_path / "plain_file" / "run.npz"
+    proc = run_cli("simulate", "--periods", "2", *FAST, "--out", str(out))
+    assert proc.returncode == 2, proc.stderr
+    assert "--out" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.stdout == "", "refused before the run"
+
+
+def test_bifurcate_plot_path_is_checked_before_the_sweep(tmp_path):
+    proc = run_cli("bifurcate", "--param", "omega_m", "--start", "1.0", "--stop", "1.1", "--num", "2",
+                   "--out", str(tmp_path / "ok.npz"), "--plot", "/proc/gear_dynamics_test.png")
+    assert proc.returncode == 2, proc.stderr
+    assert "--plot" in proc.stderr and "cannot write" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "ok.npz").exists()
+
+
+@pytest.mark.parametrize("assignment, needles", [
+    ("nosuchkey=1", ["unknown parameter 'nosuchkey'"]),
+    ("xi=-1", ["xi", "-1", "below 0"]),
+    ("realtime=3", ["realtime", "true or false"]),
+    ("batch_rate=0", ["batch_rate", "out of range"]),
+    ("xi", ["expected key=value"]),
+])
+def test_live_refuses_a_bad_set_before_any_node_starts(tmp_path, assignment, needles):
+    record = tmp_path / "rec"
+    proc = run_cli("live", "--seconds", "1", "--record-dir", str(record), "--set", assignment)
+    assert proc.returncode == 2, proc.stderr
+    for needle in needles:
+        assert needle in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and "exited early" not in proc.stderr
+    assert not record.exists(), "nothing started, nothing written"
+
+
+def test_live_refuses_an_unwritable_record_dir(tmp_path):
+    (tmp_path / "plain_file").write_text("")
+    for where, needle in ((tmp_path / "plain_file", "not a directory"), (Path("/proc/gear_dynamics_rec"), "cannot")):
+        proc = run_cli("live", "--seconds", "1", "--record-dir", str(where))
+        assert proc.returncode == 2, proc.stderr
+        assert "--record-dir" in proc.stderr and needle in proc.stderr and "Traceback" not in proc.stderr
+
+
 def test_duration_sets_sample_count():
     s = summary("--duration", "0.001", *FAST)
     assert s["recorded_samples"] == round(0.001 * SAMPLE_RATE) == 51

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -392,15 +392,17 @@ def read_parameter_file(path: str | Path, node: str = NODE_BLOCK) -> dict[str, A
     return found
 
 
-def parse_assignment(text: str) -> tuple[str, Any]:
-    """Parse ``key=value`` from the command line; the value is read as YAML."""
+def parse_assignment(text: str, extra_keys: Collection[str] = ()) -> tuple[str, Any]:
+    """Parse ``key=value`` from the command line; the value is read as YAML. The key must be a model
+    parameter, input_speed or one of extra_keys (a node's own parameters)."""
     key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep or not key:
         raise ParameterError(f"--set {text!r}: expected key=value")
     value = _parse_yaml(raw, f"--set {key}")
-    if key not in SPECS_BY_NAME and key not in DERIVED_INPUTS:
-        raise ParameterError(f"--set {text!r}: unknown parameter {key!r}; known: {', '.join(sorted(SPECS_BY_NAME))}, input_speed")
+    if key not in SPECS_BY_NAME and key not in DERIVED_INPUTS and key not in extra_keys:
+        known = ", ".join([*sorted(SPECS_BY_NAME), *DERIVED_INPUTS, *sorted(extra_keys)])
+        raise ParameterError(f"--set {text!r}: unknown parameter {key!r}; known: {known}")
     return key, value
 
 

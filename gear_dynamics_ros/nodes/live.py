@@ -18,6 +18,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -81,20 +82,71 @@ def summarise_recording(path: Path) -> dict:
     return summary
 
 
+def _ros_literal(value: Any) -> str:
+    """A value as a ``-p name:=value`` literal that ROS reads back in the same type."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)  # always with a point or exponent: a double, never an integer
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_ros_literal(v) for v in value) + "]"
+    return str(value)
+
+
+def sim_node_overrides(params_file: Path, sets: list[str]) -> list[str]:
+    """``--set KEY=VALUE`` as sim_node ``-p`` arguments, each checked before any node starts.
+
+    Model keys are checked as ``simulate`` checks them (against the parameter file, so list lengths are
+    known), sim_node's own keys as sim_node checks them. Each is written in the type sim_node declares:
+    rclpy would refuse ``input_speed:=3000`` as an INTEGER for a DOUBLE parameter, and would take an
+    unknown key without complaint.
+    """
+    from ..model.parameters import DERIVED_INPUTS, SPECS_BY_NAME, load_parameters, parse_assignment
+    from .sim_node import NODE_PARAMETERS, _ros_value, check_node_value
+
+    model: list[tuple[str, str]] = []
+    args: list[str] = []
+    for text in sets:
+        key, value = parse_assignment(text, NODE_PARAMETERS)
+        if key in NODE_PARAMETERS:
+            reason = check_node_value(key, value)
+            if reason:
+                raise ParameterError(f"--set {text!r}: {reason}")
+            args += ["-p", f"{key}:={_ros_literal(value if isinstance(value, bool) else float(value))}"]
+        else:
+            model.append((key, text))
+    checked = load_parameters([params_file], [text for _, text in model]).as_dict()
+    for key, text in model:
+        if key in DERIVED_INPUTS:
+            value = float(parse_assignment(text)[1])  # checked above: load_parameters derived omega_m from it
+        else:
+            value = _ros_value(SPECS_BY_NAME[key], checked[key])
+        args += ["-p", f"{key}:={_ros_literal(value)}"]
+    return args
+
+
 def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str], as_json: bool = False) -> int:
     if not seconds > 0:
         raise ParameterError(f"--seconds = {seconds!r}: allowed: > 0")
     params = Path(params_file) if params_file else default_preset_path("paper")
     if not params.is_file():
         raise ParameterError(f"--config {str(params)!r}: no such file")
+    extra = sim_node_overrides(params, sets)
     record = Path(record_dir).resolve()
-    record.mkdir(parents=True, exist_ok=True)
+    if record.exists() and not record.is_dir():
+        raise ParameterError(f"--record-dir {str(record)!r}: is a file, not a directory")
+    try:
+        record.mkdir(parents=True, exist_ok=True)
+        probe = record / f".gear_dynamics_write_check_{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+    except OSError as err:
+        raise ParameterError(f"--record-dir {str(record)!r}: cannot write there: {err.strerror or err}") from None
     env = dict(os.environ)
     if "ROS_DOMAIN_ID" not in env:
         env["ROS_DOMAIN_ID"] = str(random.randint(1, 200))
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_LOG_DIR", str(record / "ros_log"))
-    extra = [a for kv in sets for a in ("-p", kv.replace("=", ":=", 1))]
     before = set(record.glob("*.mcap"))
     logs = record / "ros_log"
     logs.mkdir(exist_ok=True)

@@ -107,6 +107,18 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, str, float | None, float | None, bool
 
 
 
+def check_node_value(name: str, value: Any) -> str | None:
+    """Why a node parameter's value is refused (None if it is allowed)."""
+    default, unit, _, low, high, _ = NODE_PARAMETERS[name]
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else f"{name} = {value!r}: allowed: true or false"
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return f"{name} = {value!r}: allowed: a finite float in [{low:g}, {high:g}] {unit}"
+    if not low <= value <= high:
+        return f"{name} = {value!r} {unit}: out of range; allowed: [{low:g}, {high:g}] {unit}"
+    return None
+
+
 def _spec_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     low = 0.0 if spec.positive and spec.low is None else spec.low
     return descriptor(spec.name, spec.kind, spec.unit, spec.description, low, spec.high,
@@ -150,7 +162,7 @@ class SimNode(Node):
             desc = descriptor(name, kind, unit, text, low, high, runtime, allowed)
             self._node[name] = self.declare_parameter(name, default, desc).value
         for name in ("batch_rate", "speed_ramp_limit", "max_backlog"):
-            reason = self._check_node_value(name, self._node[name])
+            reason = check_node_value(name, self._node[name])
             if reason:
                 raise ParameterError(reason)
 
@@ -347,14 +359,6 @@ class SimNode(Node):
             return f"input_speed = {value!r} rad/s: out of range; {allowed}"
         return None
 
-    def _check_node_value(self, name: str, value: Any) -> str | None:
-        _, unit, _, low, high, _ = NODE_PARAMETERS[name]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            return f"{name} = {value!r}: allowed: a finite float in [{low:g}, {high:g}] {unit}"
-        if not low <= value <= high:
-            return f"{name} = {value!r} {unit}: out of range; allowed: [{low:g}, {high:g}] {unit}"
-        return None
-
     def _refuse(self, source: str, reason: str) -> None:
         self._refused += 1
         self._last_refused = f"{source}: {reason}"
@@ -411,7 +415,7 @@ class SimNode(Node):
             elif name in RUNTIME_MODEL:
                 model[name] = p.value
             elif name in NODE_PARAMETERS:
-                reason = self._check_node_value(name, p.value)
+                reason = check_node_value(name, p.value)
                 if reason:
                     return reason, {}, {}
                 node[name] = float(p.value)

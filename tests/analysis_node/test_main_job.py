@@ -18,7 +18,9 @@ def test_live_records_a_gapless_run_and_summarises_it(ros_env, tmp_path):
 
     record = tmp_path / "rec"
     proc = subprocess.run(
-        [sys.executable, "-m", "gear_dynamics_ros.cli", "live", "--seconds", "2", "--record-dir", str(record), "--json"],
+        # input_speed written as a whole number: sim_node declares it a double, so live must pass 3000.0
+        [sys.executable, "-m", "gear_dynamics_ros.cli", "live", "--seconds", "2", "--record-dir", str(record), "--json",
+         "--set", "input_speed=3000"],
         env=ros_env["env"], cwd=ROOT, capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Traceback" not in proc.stderr
@@ -29,7 +31,9 @@ def test_live_records_a_gapless_run_and_summarises_it(ros_env, tmp_path):
     assert {"/mesh_displacement", "/poincare", "/mesh_physical", "/accelerometer", "/diagnostics", "/spectrum",
             "/motion"} <= set(rec["messages"])
     assert rec["motion"]["label"] == "period-1"  # the paper case at xi 0.1 from the initial state
-    assert abs(rec["spectrum_peak_hz"] - 5712.5) < 10  # the stage-1 mesh frequency at omega_m 1.06
+    # the stage-1 mesh frequency: w_s Z_s Z_r / (Z_s + Z_r) / 2 pi = 3000 * 14 * 64 / 78 / 2 pi = 5484.5 Hz
+    # (5712.5 Hz at the preset's 3123.5 rad/s); the spectrum's bins are 12.5 Hz wide
+    assert abs(rec["spectrum_peak_hz"] - 3000 * 14 * 64 / 78 / (2 * 3.141592653589793)) < 10
     with open(rec["file"], "rb") as f:  # finalised: summary and statistics agree with the summary printed
         stats = make_reader(f).get_summary().statistics
     assert stats.message_count == sum(rec["messages"].values())
