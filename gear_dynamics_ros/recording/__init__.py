@@ -9,6 +9,7 @@
 """
 
 from .errors import RecordingError
+from .reader import McapRecording, ReadReport, read_messages, recover
 from .writer import McapRecorder
 
-__all__ = ["McapRecorder", "RecordingError"]
+__all__ = ["McapRecorder", "McapRecording", "ReadReport", "RecordingError", "read_messages", "recover"]

@@ -157,3 +157,11 @@ def test_file_of_another_writer_reads(tmp_path):
     got = list(read_messages(path))
     assert [(m.topic, m.type_name, m.log_time_ns, m.publish_time_ns, m.message.data) for m in got] == [
         ("/chatter", "std_msgs/msg/String", 1000 + i, 999 + i, f"hello {i}") for i in range(5)]
+
+
+def test_reading_api_is_importable_from_the_package_as_documented():
+    # README: "read_messages, recover of gear_dynamics_ros.recording"
+    from gear_dynamics_ros import recording
+    from gear_dynamics_ros.recording import reader
+
+    assert recording.read_messages is reader.read_messages and recording.recover is reader.recover
