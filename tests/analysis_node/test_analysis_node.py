@@ -36,6 +36,7 @@ def offline_check(probe, verdict):
     from gear_dynamics_ros.analysis.motion import classify
 
     probe.until(lambda: probe.samples and probe.samples[-1][0][-1] >= verdict["t_last"], 10, "the window's samples")
+    probe.until(lambda: probe.poincare and probe.poincare[-1][0][-1] >= verdict["t_last"], 10, "the window's events")
     pt, _, px, _ = probe.all_poincare()
     inside = (pt >= verdict["t_first"]) & (pt <= verdict["t_last"])
     points = px[inside, R1P1]
@@ -54,6 +55,18 @@ def offline_check(probe, verdict):
     return offline
 
 
+def received_whole_window(probe):
+    """A verdict filter: the probe holds the verdict's whole window (its subscriptions can match sim_node's
+    publishers a little after the first messages went out, and the first verdict covers only ~50 ms)."""
+    def first(batches):
+        return next((float(b[0][0]) for b in batches if len(b[0])), None)
+
+    def where(m):
+        starts = (first(probe.poincare), first(probe.samples))
+        return None not in starts and m["t_first"] >= max(starts)
+    return where
+
+
 def test_motion_period_1_then_aperiodic_agrees_with_offline(nodes):
     from std_msgs.msg import Float64
 
@@ -62,7 +75,7 @@ def test_motion_period_1_then_aperiodic_agrees_with_offline(nodes):
     probe.wait_matched(sim, ("samples", "poincare", "motion"))
     probe.until(lambda: damping.get_subscription_count() >= 2, 30, "both nodes subscribed to /damping")
 
-    verdict = probe.verdict()
+    verdict = probe.verdict(where=received_whole_window(probe))
     assert verdict["label"] == "period-1", verdict
     assert verdict["channel"] == "x_r1p1" and verdict["xi"] == 0.12
     offline_check(probe, verdict)
@@ -76,7 +89,8 @@ def test_motion_period_1_then_aperiodic_agrees_with_offline(nodes):
     # the windows restart (on the message, then on sim_node's new description) and refill
     status = probe.status("stream", lambda d: int(d["resets"]) >= resets + 2)
     assert "description" in status["last_reset"] or "damping" in status["last_reset"]
-    verdict = probe.verdict(after=count, where=lambda m: m["xi"] == 0.03)  # xi: sim_node's description
+    covered = received_whole_window(probe)
+    verdict = probe.verdict(after=count, where=lambda m: m["xi"] == 0.03 and covered(m))  # xi: sim_node's description
     assert verdict["t_first"] > changed_at  # the window holds only the new operating point
     assert verdict["label"] in ("chaotic", "quasi-periodic"), verdict
     print(f"xi 0.03: {verdict['label']}, K {verdict['zero_one_k']}, {verdict['distinct_points']} distinct points")
