@@ -43,7 +43,7 @@ class ParameterSpec:
         if self.kind.endswith("[]"):
             parts.append(f"a list of {self.kind[:-2]} with one entry per {self.length[:-1]}")
         else:
-            parts.append(f"a {self.kind}")
+            parts.append(f"{'an' if self.kind == 'int' else 'a'} {self.kind}")
         if self.choices:
             parts.append("one of " + ", ".join(repr(c) for c in self.choices))
         if self.positive:
