@@ -1,7 +1,8 @@
 """A run-up with a sun tooth fault growing in severity, recorded to MCAP, and an indicator plotted from it.
 
 Run (after scripts/bootstrap.sh): .venv/bin/python docs/fault_runup_example.py [--seconds 16]
-Writes recordings/fault_runup/*.mcap and docs/figures/fault_runup.png, prints the table.
+Writes recordings/fault_runup/*.mcap and the figure (--figure, default docs/figures/fault_runup.png), prints the
+table. Uses the caller's ROS_DOMAIN_ID, or a random one with localhost-only discovery.
 
 sim_node runs in real time with a sun tooth fault (fault_error 4 b_c, severity 0);
 the script ramps the input speed from 1500 to 3000 rad/s (speed topic,
@@ -30,10 +31,16 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=24.0)
+    parser.add_argument("--figure", default=str(ROOT / "docs" / "figures" / "fault_runup.png"),
+                        help="where the figure goes (default: the README's figure)")
     args = parser.parse_args()
     out_dir = ROOT / "recordings" / "fault_runup"
     out_dir.mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ)
+    if "ROS_DOMAIN_ID" not in env:  # the caller's domain, else a random one kept to this machine
+        env["ROS_DOMAIN_ID"] = str(random.randint(1, 200))
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     env.setdefault("ROS_LOG_DIR", str(out_dir / "ros_log"))
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
     params = str(ROOT / "config" / "paper.yaml")
@@ -119,7 +126,7 @@ def main() -> None:
     a2.set_xlabel("wall time (s)")
     a2.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    fig.savefig(ROOT / "docs" / "figures" / "fault_runup.png", dpi=120)
+    fig.savefig(args.figure, dpi=120)
     print("| t (s) | fault_severity | input speed (rad/s) | rms (m/s^2) | sideband ratio | kurtosis |")
     print("|---|---|---|---|---|---|")
     for t, side, sev, kurt, rms, spd in data:

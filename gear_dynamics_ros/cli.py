@@ -292,7 +292,8 @@ def cmd_regime_map(args: argparse.Namespace) -> int:
     (xname, xa, xb, nx), (yname, ya, yb, ny) = args.x, args.y
     for name in (xname, yname):
         sweepable(name)
-    xv, yv = values_between(float(xa), float(xb), int(nx)), values_between(float(ya), float(yb), int(ny))
+    xv = values_between(float(xa), float(xb), int(nx), f"--x {xname} {xa} {xb} N")
+    yv = values_between(float(ya), float(yb), int(ny), f"--y {yname} {ya} {yb} N")
     base = _parameters(args)
     settings = _settings(args, xname, base)
     _check_out(args.out, (".npz",))

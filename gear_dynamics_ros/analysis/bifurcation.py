@@ -158,9 +158,9 @@ def _sweep_dask(params, settings, values, workers, address, progress) -> list[Sw
         client.close()
 
 
-def values_between(start: float, stop: float, num: int) -> list[float]:
+def values_between(start: float, stop: float, num: int, flag: str = "--num") -> list[float]:
     if num < 1:
-        raise ParameterError(f"--num = {num}: allowed: >= 1")
+        raise ParameterError(f"{flag} = {num}: allowed: >= 1")
     if not (math.isfinite(start) and math.isfinite(stop)):
         raise ParameterError(f"--start {start!r} / --stop {stop!r}: allowed: finite numbers")
     return [float(v) for v in np.linspace(start, stop, num)]

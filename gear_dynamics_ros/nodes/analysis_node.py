@@ -146,6 +146,8 @@ def _clean(value: float) -> str:
 class AnalysisNode(McapRecording, Node):
     """Rolling spectra and motion verdicts of the live stream; records the topics to MCAP."""
 
+    RECORD_RETRY_NOTE = "; retrying every 10 s, the analysis goes on"
+
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         values: dict[str, Any] = {}

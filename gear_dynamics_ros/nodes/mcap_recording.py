@@ -129,6 +129,9 @@ class _BackgroundWriter:
 
 
 class McapRecording:
+    #: appended to a recording error in the log: what the node does about it
+    RECORD_RETRY_NOTE = "; retrying every 10 s"
+
     """The recording half of a node (see the module for what the host provides)."""
 
     def _init_recording(self) -> None:
@@ -164,9 +167,9 @@ class McapRecording:
             self._record_subs = [self._subscribe(*entry) for entry in self._record_only]
         if recorder.healthy:
             self._record_ok()
+            self.get_logger().info(f"recording to {n['record_dir']!r} ({n['record_compression']})")
         else:
             self._set_record_error(DiagnosticStatus.ERROR, recorder.last_error or "recorder not healthy")
-        self.get_logger().info(f"recording to {n['record_dir']!r} ({n['record_compression']})")
 
     def _record(self, topic: str, data: bytes, info: dict) -> None:
         writer = self._writer
@@ -188,8 +191,7 @@ class McapRecording:
         if text != self._record_reported:
             self._record_reported = text
             log = self.get_logger().error if level == DiagnosticStatus.ERROR else self.get_logger().warn
-            log(f"recording: {text}" + ("; retrying every 10 s, analysis goes on" if level == DiagnosticStatus.ERROR
-                                         else ""))
+            log(f"recording: {text}" + (self.RECORD_RETRY_NOTE if level == DiagnosticStatus.ERROR else ""))
 
     def _record_ok(self) -> None:
         if self._record_level == DiagnosticStatus.ERROR and self._record_reported:

@@ -298,9 +298,9 @@ def main(args: list[str] | None = None) -> int:
             return _error(f"--start-offset {options.start_offset:g} s is beyond the end of the recording "
                           f"({span:.3f} s of log time)")
         player = Player(recording, ros, options.topics, options.rate, options.start_offset, options.clock, stopped)
-        ros.log.info(f"playing {options.file}: {sum(scan.message_counts[i.id] for i in playable)} messages on "
-                     f"{len(playable)} topics over {span:.3f} s at rate {options.rate:g}"
-                     + (", looping" if options.loop else ""))
+        ros.log.info(f"playing {options.file}: it holds {sum(scan.message_counts[i.id] for i in playable)} messages "
+                     f"on {len(playable)} topics over {span:.3f} s; from {options.start_offset:g} s at rate "
+                     f"{options.rate:g}" + (", looping" if options.loop else ""))
         start = time.monotonic()
         while not stopped():
             finished = player.play_once(first_ns)

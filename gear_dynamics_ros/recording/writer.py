@@ -658,7 +658,7 @@ class McapRecorder:
             self._file = None
         lost_text = f", {lost} messages of the open chunk lost" if lost else ""
         self._last_error = (f"{during}: {reason} ({code}); recording stopped{lost_text}{kept}; "
-                            "earlier files are intact; retry() starts a new file")
+                            "earlier files are intact; a retry starts a new file")
         self._healthy = False
 
 
