@@ -192,7 +192,12 @@ def analyse_recording(paths: Sequence[str | os.PathLike[str]], out_dir: str | os
     results = []
     for seg in segments:
         t, x, xdot, pt, px, pxdot = seg.arrays()
-        doc = _latest(descriptions, seg.end_ns)
+        # the description in force in the middle of the segment's samples, not the last one before its end:
+        # sim_node republishes its description on an input, and a recorder can log that description a little
+        # before the input message itself
+        mid = (None if seg.first_batch_ns is None or seg.last_batch_ns is None
+               else (seg.first_batch_ns + seg.last_batch_ns) // 2)
+        doc = _latest(descriptions, mid if mid is not None else seg.end_ns)
         params = doc.get("parameters", {})
         entry: dict[str, Any] = {
             "index": seg.index + 1,
