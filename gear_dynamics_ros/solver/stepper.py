@@ -79,7 +79,9 @@ class MeshStepper:
         tr = self.train
         nc, nbod, nst = tr.num_coordinates, tr.num_bodies, params.num_stages
         self.dtau_sample = tr.w_d / self.sample_rate
-        self.sub_steps = max(1, math.ceil(self.dtau_sample / params.max_step - 1e-9))
+        #: steps per sample asked for by max_step; sub_steps may be more, where RK4 needs it to be stable
+        self.requested_sub_steps = max(1, math.ceil(self.dtau_sample / params.max_step - 1e-9))
+        self.sub_steps = self.requested_sub_steps
 
         minv_bar = tr.m_eq1 / tr.mass
         k_ref = params.k_sp[0]  # = m_eq1 w_d^2, the force scale (with b_c)
@@ -307,6 +309,46 @@ class MeshStepper:
         self._mesh[:, kernel.ZETA] = zeta[: self._num_meshes]
         self._shaft[:, 1] = zeta[self._num_meshes :]
         self._fill_kick_tables()
+        self.sub_steps = self._stable_sub_steps()
+
+    #: RK4 is stable for h lambda where |R| <= 1 (to round-off)
+    STABILITY_TOLERANCE = 1e-9
+
+    def _stable_sub_steps(self) -> int:
+        """The fewest steps per sample, at least max_step's, for which RK4 is stable on the train's linear
+        dynamics with every mesh in contact (at its largest stiffness) and with none (damping alone): every
+        eigenvalue lambda has |R(h lambda)| <= 1, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24. Beyond that limit
+        explicit RK4 grows without bound, or, held in by the backlash, gives a plausible but wrong motion
+        (strong damping, many planets, a long max_step). Which modes occur in between lie between these two."""
+        nm, nbod = self._num_meshes, self.train.num_bodies
+        ex = np.zeros((3, 5, nm))
+        ex[:, kernel.KAP, :] = self._mesh[:, kernel.KM] + np.hypot(self._mesh[:, kernel.KRE], self._mesh[:, kernel.KIM])
+        pre = np.zeros((3, 3, nm))
+        acc = np.zeros((1, nbod))
+        zero = np.zeros(nbod)
+        frame = (self._minv, zero, self._body_offset, self._planets, self._mesh_offset, self._shaft, acc, 0)
+        rates = []
+        for act in (np.ones(nm), np.zeros(nm)):
+            kernel.fill_frozen(ex, 0, act, np.zeros(nm), self._mesh, pre)
+            lin = np.zeros((2 * nbod, 2 * nbod))
+            lin[:nbod, nbod:] = np.eye(nbod)
+            for j in range(2 * nbod):
+                y = np.zeros(2 * nbod)
+                y[j] = 1.0
+                kernel.rhs_frozen(y[:nbod], y[nbod:], pre, 0, *frame)
+                lin[nbod:, j] = acc[0]
+            rates.append(np.linalg.eigvals(lin))
+        lam = np.concatenate(rates)
+        # the rigid mode and, without contact, free planets have lambda = 0 (to round-off): the exact motion
+        # there is not damped either, so they set no limit
+        lam = lam[np.abs(lam) > 1e-6 * np.abs(lam).max()]
+        sub = self.requested_sub_steps
+        for _ in range(100_000):
+            z = lam * (self.dtau_sample / sub)
+            if np.max(np.abs(1 + z * (1 + z / 2 * (1 + z / 3 * (1 + z / 4))))) <= 1.0 + self.STABILITY_TOLERANCE:
+                return sub
+            sub = sub + 1 if sub < 16 else math.ceil(sub * 1.1)
+        raise ParameterError(f"xi = {self._xi!r}: no stable RK4 step found (fastest rate {np.abs(lam).max():.3g})")
 
     def _fill_kick_tables(self) -> None:
         """Per mesh: the body accelerations a unit mesh force causes (g), and A_vv g, their rate of change

@@ -238,3 +238,25 @@ def test_time_varying_stiffness_meets_the_reference():
     err = max(np.abs(block.x - x_ref).max(), np.abs(block.xdot - xd_ref).max())
     print(f"k_a_ratio 0.2: max error {err:.2e}")
     assert err <= 1e-4
+
+
+def test_rk4_step_is_shortened_where_it_would_be_unstable():
+    """xi 1.2 at one step per sample (max_step 1.0): RK4 is unstable on the damping-dominated modes there,
+    and, held in by the backlash, gave a bounded but wrong motion (|x| 5.8 against 2.25). The stepper takes
+    the fewest stable steps per sample instead, also when xi changes at runtime."""
+    st = stepper("xi=1.2", "max_step=1.0")
+    assert st.requested_sub_steps == 1 and st.sub_steps == 2
+    block = st.advance_periods(20)
+    p = reference_model.load_params(PAPER)
+    p.update(xi=1.2, max_step=1.0)
+    x_ref, _ = reference_model.build(p).solve(block.tau)
+    err = np.abs(block.x - x_ref).max()
+    print(f"xi 1.2, max_step 1.0: h = {st.step:.4f}, max |x - x_ref| = {err:.2e}")
+    assert err < 0.02
+    assert stepper().sub_steps == stepper().requested_sub_steps == 3  # the paper case: the requested step
+    runtime = stepper("max_step=1.0")
+    assert runtime.sub_steps == 1
+    runtime.xi = 1.2
+    assert runtime.sub_steps == 2
+    runtime.xi = 0.1
+    assert runtime.sub_steps == 1
