@@ -160,11 +160,18 @@ class MeshStepper:
         self._ex_valid[0] = 0
         self.initial_x, self.initial_xdot = self.mesh_state()
 
-    def _set_modes_from_state(self) -> None:
-        x, _ = self.mesh_state()
+    def _set_modes_from_state(self, keep_within: float = 0.0) -> None:
+        """Contact modes from the displacements. With keep_within (tau), a mesh keeps its mode where it is
+        within that time of reaching it: the kernel switches a mesh up to a window before or after its crossing
+        (with a correcting kick already in u, v), and taking such a mode back would undo half of a switch."""
+        x, xd = self.mesh_state()
         b = self._backlash
-        x = x[: self._num_meshes]
-        self._set_modes(np.where(x > b, 1, np.where(x < -b, -1, 0)))
+        x, xd = x[: self._num_meshes], xd[: self._num_meshes]
+        region = np.where(x > b, 1, np.where(x < -b, -1, 0))
+        mode = self.mode
+        gap = np.where(mode == 0, b - np.abs(x), mode * x - b)  # >= 0: x is inside the mode's region
+        keep = (mode != region) & (-gap <= np.abs(xd) * keep_within)
+        self._set_modes(np.where(keep, mode, region))
 
     def _set_modes(self, mode: np.ndarray) -> None:
         self.mode[:] = mode
@@ -232,8 +239,11 @@ class MeshStepper:
 
     @backlash.setter
     def backlash(self, value: float) -> None:
-        self._backlash = check_value("backlash", value)
-        self._set_modes_from_state()
+        value = check_value("backlash", value)
+        if value == self._backlash:
+            return  # the same clearance: the contact modes, switched as the kernel switched them, stand
+        self._backlash = value
+        self._set_modes_from_state(keep_within=max(self.switch_window, MIN_SWITCH_WINDOW) * self.step)
 
     @property
     def input_speed(self) -> float:

@@ -260,3 +260,14 @@ def test_rk4_step_is_shortened_where_it_would_be_unstable():
     assert runtime.sub_steps == 2
     runtime.xi = 0.1
     assert runtime.sub_steps == 1
+
+
+def test_setting_the_same_backlash_changes_nothing():
+    """A no-op backlash assignment (say, ros2 param set of the value it has) keeps the kernel's contact
+    modes: re-deriving them from x undid switches made within the window (5.5e-5 difference)."""
+    a, b = stepper(), stepper()
+    a.advance(300)
+    b.advance(300)
+    b.backlash = b.backlash
+    assert np.array_equal(a.advance(3000).x, b.advance(3000).x)
+
