@@ -199,15 +199,35 @@ class MeshStepper:
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         """Continue from a get_state() copy exactly; a state without contact modes or phase cos/sin (or one
-        displaced from a copy, as a Lyapunov estimate does) takes them from the displacements and phases."""
-        self.u, self.v = state["u"].copy(), state["v"].copy()
-        self.phase = state["phase"].copy()
+        displaced from a copy, as a Lyapunov estimate does) takes them from the displacements and phases.
+        A state of another train (shapes, dtypes, non-finite values) is refused before anything changes: the
+        kernel indexes these arrays without bounds checks."""
+        nbod, nst, nm = self.train.num_bodies, self.params.num_stages, self._num_meshes
+        expected = {"u": ((nbod,), np.floating), "v": ((nbod,), np.floating), "phase": ((nst,), np.floating),
+                    "tau": ((1,), np.floating), "sample_index": ((1,), np.integer), "turns": ((nst,), np.integer),
+                    "cos": ((nst,), np.floating), "sin": ((nst,), np.floating), "mode": ((nm,), np.integer)}
+        for key in ("u", "v", "phase", "tau", "sample_index"):
+            if key not in state:
+                raise ParameterError(f"set_state: the state has no {key!r}")
+        for key, (shape, kind) in expected.items():
+            if key not in state:
+                continue
+            a = np.asarray(state[key])
+            if a.shape != shape or not np.issubdtype(a.dtype, kind):
+                raise ParameterError(f"set_state: {key!r} has shape {a.shape} and dtype {a.dtype}; this train "
+                                     f"needs shape {shape} of {kind.__name__}")
+            if kind is np.floating and not np.all(np.isfinite(a)):
+                raise ParameterError(f"set_state: {key!r} is not finite")
+        if "mode" in state and not np.all(np.isin(state["mode"], (-1, 0, 1))):
+            raise ParameterError("set_state: 'mode' entries must be -1, 0 or 1")
+        self.u, self.v = state["u"].astype(float), state["v"].astype(float)
+        self.phase = state["phase"].astype(float)
         self._c, self._s = np.cos(self.phase), np.sin(self.phase)
         if "cos" in state and "sin" in state:
-            self._c, self._s = state["cos"].copy(), state["sin"].copy()
-        self.tau, self.sample_index = state["tau"].copy(), state["sample_index"].copy()
+            self._c, self._s = state["cos"].astype(float), state["sin"].astype(float)
+        self.tau, self.sample_index = state["tau"].astype(float), state["sample_index"].astype(np.int64)
         if "turns" in state:
-            self.turns = state["turns"].copy()
+            self.turns = state["turns"].astype(np.int64)
         self._set_modes_from_state()
         if "mode" in state:
             self._set_modes(state["mode"])

@@ -271,3 +271,20 @@ def test_setting_the_same_backlash_changes_nothing():
     b.backlash = b.backlash
     assert np.array_equal(a.advance(3000).x, b.advance(3000).x)
 
+
+
+def test_set_state_of_another_train_is_refused_unchanged():
+    """The kernel indexes the state without bounds checks: a state of another train must not get in."""
+    from gear_dynamics_ros.model.parameters import ParameterError
+
+    paper = stepper()
+    other = stepper("planets=[3, 5]", "initial_x=[" + ", ".join(["0.0"] * 17) + "]",
+                    "initial_xdot=[" + ", ".join(["0.0"] * 17) + "]")
+    before = paper.get_state()
+    for bad in (other.get_state(), {**before, "u": np.full_like(before["u"], np.nan)},
+                {**before, "mode": np.full_like(before["mode"], 2)}, {"u": before["u"]}):
+        with pytest.raises(ParameterError, match="set_state"):
+            paper.set_state(bad)
+        after = paper.get_state()
+        assert all(np.array_equal(after[k], before[k]) for k in before), "refused before anything changed"
+    assert np.all(np.isfinite(paper.advance(100).x))
