@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -55,29 +56,34 @@ def run_simulation(stepper: MeshStepper, n_samples: int, transient_samples: int)
     )
 
 
+def _savez(fh, stepper: MeshStepper, block: SampleBlock, t: np.ndarray, channels: list[str], params: dict) -> None:
+    np.savez_compressed(
+        fh,
+        t=t,
+        tau=block.tau,
+        x=block.x,
+        xdot=block.xdot,
+        channels=np.array(channels),
+        poincare_tau=block.poincare_tau,
+        poincare_x=block.poincare_x,
+        poincare_xdot=block.poincare_xdot,
+        parameters=np.array(json.dumps(params)),
+        w_d=stepper.train.w_d,
+        sample_rate=stepper.sample_rate,
+        initial_x=stepper.initial_x,
+        initial_xdot=stepper.initial_xdot,
+        **{f"param_{k}": np.asarray(v) for k, v in params.items()},
+    )
+
+
 def _write_output(path: Path, stepper: MeshStepper, block: SampleBlock) -> None:
     channels = list(stepper.train.channels)
     t = stepper.seconds(block.tau)
     suffix = path.suffix.lower()
     if suffix == ".npz":
         params = stepper.params.as_dict()
-        np.savez_compressed(
-            path,
-            t=t,
-            tau=block.tau,
-            x=block.x,
-            xdot=block.xdot,
-            channels=np.array(channels),
-            poincare_tau=block.poincare_tau,
-            poincare_x=block.poincare_x,
-            poincare_xdot=block.poincare_xdot,
-            parameters=np.array(json.dumps(params)),
-            w_d=stepper.train.w_d,
-            sample_rate=stepper.sample_rate,
-            initial_x=stepper.initial_x,
-            initial_xdot=stepper.initial_xdot,
-            **{f"param_{k}": np.asarray(v) for k, v in params.items()},
-        )
+        with path.open("wb") as fh:  # a file object: numpy would append .npz to a name ending in .NPZ
+            _savez(fh, stepper, block, t, channels, params)
     elif suffix == ".csv":
         header = ",".join(["t", "tau"] + channels + [c.replace("x_", "xdot_", 1) for c in channels])
         np.savetxt(path, np.column_stack([t, block.tau, block.x, block.xdot]), delimiter=",", header=header,
@@ -90,17 +96,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     params = _parameters(args)
     stepper = MeshStepper(params)
     if args.duration is not None:
-        if not args.duration > 0:
-            raise ParameterError(f"--duration = {args.duration!r}: allowed: > 0 seconds")
+        if not (args.duration > 0 and math.isfinite(args.duration)):
+            raise ParameterError(f"--duration = {args.duration!r}: allowed: a finite number of seconds > 0")
         n_samples = round(args.duration * stepper.sample_rate)
+        if n_samples == 0:
+            raise ParameterError(f"--duration = {args.duration!r} s: shorter than half a sample interval "
+                                 f"(1/{stepper.sample_rate:g} s); allowed: >= {0.5 / stepper.sample_rate:.3g} s")
     else:
-        if not args.periods > 0:
-            raise ParameterError(f"--periods = {args.periods!r}: allowed: > 0")
+        if not (args.periods > 0 and math.isfinite(args.periods)):
+            raise ParameterError(f"--periods = {args.periods!r}: allowed: a finite number > 0")
         n_samples = int(np.ceil(args.periods * stepper.mesh_period / stepper.dtau_sample - 1e-9))
     transient = int(np.ceil(params.transient_periods * stepper.mesh_period / stepper.dtau_sample - 1e-9))
     _check_out(args.out, (".npz", ".csv"))
     stepper.advance(1)  # compile (or load the cached kernel) outside the timing
     stepper.reset()
+    stepper.reset_counters()  # the summary counts the run's steps, not the warm-up's
     start = time.perf_counter()
     block = run_simulation(stepper, n_samples, transient)
     wall = time.perf_counter() - start

@@ -239,3 +239,25 @@ def test_layered_config_file(tmp_path):
     layer.write_text("sim_node: {ros__parameters: {xi: 0.05}}\n")
     s = summary("--config", str(REPO / "config" / "paper.yaml"), "--config", str(layer), "--periods", "2", *FAST)
     assert s["xi"] == 0.05 and s["omega_m"] == OMEGA
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--periods", "inf"], "--periods"), (["--duration", "inf"], "--duration"),
+    (["--duration", "1e-9"], "shorter than half a sample"),
+])
+def test_infinite_or_empty_spans_exit_2(args, needle):
+    proc = run_cli("simulate", *args, *FAST)
+    assert proc.returncode == 2 and needle in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_upper_case_npz_is_written_where_asked(tmp_path):
+    out = tmp_path / "run.NPZ"
+    ok("simulate", "--periods", "2", *FAST, "--out", str(out))
+    assert out.is_file() and not (tmp_path / "run.NPZ.npz").exists()
+    assert "x" in np.load(out).files
+
+
+def test_summary_counts_the_run_not_the_warm_up():
+    s = summary("--duration", str(1 / SAMPLE_RATE), "--transient-periods", "0")
+    assert s["recorded_samples"] == 1
+    assert 3 <= s["rk4_steps"] <= 4, "one sample is 3 steps (4 if a contact change cuts one); +3 for a warm-up"

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 #: The block of a ROS 2 parameter file that holds the model.
 NODE_BLOCK = "sim_node"
@@ -65,7 +68,7 @@ def _spec(name, kind, unit, description, **kw) -> ParameterSpec:
 PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     # operating point
     _spec("xi", "float", "dimensionless", "mesh damping ratio, one value for all meshes", low=0.0, high=2.0),
-    _spec("omega_m", "float", "dimensionless", "stage-1 mesh frequency Omega_1 = w_m1 / w_d", positive=True, high=20.0),
+    _spec("omega_m", "float", "dimensionless", "stage-1 mesh frequency Omega_1 = w_m1 / w_d", low=1e-3, high=20.0),
     _spec("backlash", "float", "dimensionless", "bbar = b / b_c, half clearance of every mesh", low=0.0, high=100.0),
     _spec("torque_in", "float", "N m", "input torque on sun 1", low=-1e6, high=1e6),
     _spec("balance_load", "bool", "", "choose T_out so the net force on the rigid mode vanishes"),
@@ -117,7 +120,7 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
           low=0.0, high=10.0),
     # numerics
     _spec("sample_rate", "float", "Hz", "output samples per second of simulated time", low=1.0, high=1e7),
-    _spec("max_step", "float", "dimensionless", "largest integrator step in tau", positive=True, high=1.0),
+    _spec("max_step", "float", "dimensionless", "largest integrator step in tau", low=1e-4, high=1.0),
     _spec("contact_method", "str", "", "how steps treat backlash contact changes", choices=("locate", "plain")),
     _spec("switch_window", "float", "dimensionless",
           "locate: contact changes this fraction of a step from its end are switched there with a correcting kick",
@@ -224,15 +227,16 @@ def _check_scalar(spec: ParameterSpec, value: Any) -> Any:
         if spec.choices and value not in spec.choices:
             raise ParameterError(f"{seen}: not allowed; allowed: {spec.allowed()}")
         return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         hint = ""
         if isinstance(value, str) and _looks_numeric(value):
             # YAML (and ROS 2 parameter files) read nan, inf and the like as text
             hint = " (read as text: in YAML a quoted number is text, and NaN and infinity are .nan and .inf)"
         raise ParameterError(f"{seen}: wrong type {type(value).__name__}{hint}; allowed: {spec.allowed()}")
     if base == "int":
-        if isinstance(value, float):  # ROS 2 would type 4.0 as a double, so refuse it here too
+        if not isinstance(value, numbers.Integral):  # ROS 2 would type 4.0 as a double, so refuse it here too
             raise ParameterError(f"{seen}: not an integer; allowed: {spec.allowed()}")
+        value = int(value)
     else:
         value = float(value)
         if not math.isfinite(value):

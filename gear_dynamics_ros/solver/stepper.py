@@ -10,11 +10,12 @@ integrated, so every signal stays continuous.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model.parameters import GearTrainParameters, ParameterError, check_value
+from ..model.parameters import SPECS_BY_NAME, GearTrainParameters, ParameterError, check_value
 from ..model.train import SHAFT, GearTrain, build_train
 from . import kernel
 
@@ -266,14 +267,28 @@ class MeshStepper:
         self._set_modes_from_state(keep_within=max(self.switch_window, MIN_SWITCH_WINDOW) * self.step)
 
     @property
+    def switch_window(self) -> float:
+        """Contact changes within this fraction of a step from its end are switched there (dimensionless)."""
+        return self._switch_window
+
+    @switch_window.setter
+    def switch_window(self, value: float) -> None:
+        self._switch_window = check_value("switch_window", value)
+
+    @property
     def input_speed(self) -> float:
         """Sun-1 speed, rad/s."""
         return self.train.input_speed(self._omega_m)
 
     @input_speed.setter
     def input_speed(self, value: float) -> None:
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ParameterError(f"input_speed = {value!r}: allowed: a finite speed > 0 rad/s")
+        spec = SPECS_BY_NAME["omega_m"]
+        low, high = self.train.input_speed(spec.low), self.train.input_speed(spec.high)
+        allowed = f"allowed: a finite speed in [{low:.6g}, {high:.6g}] rad/s (omega_m in [{spec.low:g}, {spec.high:g}])"
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            raise ParameterError(f"input_speed = {value!r}: {allowed}")
+        if not low <= value <= high:
+            raise ParameterError(f"input_speed = {value!r} rad/s: out of range; {allowed}")
         self.omega_m = self.train.omega_from_input_speed(float(value))
 
     @property
@@ -421,9 +436,10 @@ class MeshStepper:
 
     def advance(self, n_samples: int) -> SampleBlock:
         """Advance by n_samples output samples (may be 0)."""
+        whole = isinstance(n_samples, numbers.Integral) or (isinstance(n_samples, float) and n_samples.is_integer())
+        if isinstance(n_samples, (bool, np.bool_)) or not whole or n_samples < 0:
+            raise ValueError(f"n_samples = {n_samples!r}: allowed: a whole number >= 0")
         n_samples = int(n_samples)
-        if n_samples < 0:
-            raise ValueError(f"n_samples = {n_samples}: allowed: >= 0")
         nc = self.train.num_coordinates
         out_tau = np.empty(n_samples)
         out_x = np.empty((n_samples, nc))
@@ -462,6 +478,11 @@ class MeshStepper:
     def advance_periods(self, periods: float) -> SampleBlock:
         """Advance by (at least) a number of stage-1 mesh periods, in whole samples."""
         return self.advance(math.ceil(periods * self.mesh_period / self.dtau_sample - 1e-9))
+
+    def reset_counters(self) -> None:
+        """Zero the step and contact-change counts (the restart count stays)."""
+        self._counters[:] = 0
+        self._sync_stats()
 
     def _sync_stats(self) -> None:
         c = self._counters
