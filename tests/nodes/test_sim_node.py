@@ -236,9 +236,9 @@ def test_runtime_parameters(launch):
     assert values[1].double_value == 800.0
     assert values[0].double_value == pytest.approx(800.0 * ZS * ZR / (ZS + ZR) / 33848.918, rel=1e-6)
 
-    # a value within the descriptor's range but outside the model's (omega_m must be > 0) is refused too
+    # omega_m = 0 is refused (the range is [0.001, 20]: a stage that does not turn has no mesh period)
     res = call(setter, SetParameters.Request(parameters=[double("omega_m", 0.0)]))
-    assert not res.results[0].successful and "> 0" in res.results[0].reason
+    assert not res.results[0].successful and "0.001" in res.results[0].reason
 
     diag = probe.wait_diagnostics(lambda d: float_value(d, "input_speed_rad_s") == pytest.approx(800.0), sim, "speed 800")
     assert float_value(diag, "backlash") == 0.8 and float_value(diag, "torque_in_N_m") == 20.0
