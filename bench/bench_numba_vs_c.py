@@ -107,7 +107,7 @@ def advance_c(lib: ctypes.CDLL, st: MeshStepper, n_samples: int) -> SampleBlock:
         p(ev_tau), p(ev_x), p(ev_xd), i64(max_ev), f64(stepper_module.DIVERGENCE_LIMIT),
         p(st.turns), p(out_phase), p(out_turns), p(st._fault),
         f64(max(st.switch_window, stepper_module.MIN_SWITCH_WINDOW) * st.step),
-        p(st._kick_dir), p(st._kick_damp), p(st._ex_valid), p(out_cs), p(ret))
+        p(st._kick_dir), p(st._kick_damp), p(st._ex_valid), p(out_cs), p(st._pending), p(ret))
     if done < 0:
         raise ValueError("train too large for the C transcription (at most 8 stages and 64 meshes)")
     n_ev = int(ret[0])

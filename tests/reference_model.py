@@ -385,6 +385,39 @@ class Reference:
         self.last_nfev = sol.nfev
         return x, xd
 
+    def solve_piecewise(self, segments, tau_eval, rtol=1e-11, atol=1e-13):
+        """(xbar, xbar') at tau_eval for an operating point that changes at given instants.
+
+        segments: [(tau_start, xi, omega_m, backlash), ...], the first starting at 0. The state and the
+        stage-1 mesh phase are continuous at each change (the phase is integrated, section 3); within a
+        segment the phase runs at that segment's Omega, so the constant-frequency right-hand side is used
+        with its time shifted to continue the phase.
+        """
+        tau_eval = np.asarray(tau_eval, dtype=float)
+        nb = self.n_bodies
+        _, xi0, om0, _ = segments[0]
+        u0, u0_dot, _, _ = self.initial_state(om0)
+        y = np.concatenate([u0, u0_dot])
+        x = np.empty((tau_eval.size, self.n_coords))
+        xd = np.empty_like(x)
+        ends = [s[0] for s in segments[1:]] + [float(tau_eval.max())]
+        phase = 0.0  # stage-1 mesh phase at the segment's start
+        for (t0, xi, om, b), t1 in zip(segments, ends):
+            shift = phase / om - t0  # the segment's reference time: phase = om (tau + shift)
+            sol = solve_ivp(self._make_rhs(xi, om, b), (t0 + shift, t1 + shift), y, method="DOP853",
+                            dense_output=True, rtol=rtol, atol=atol)
+            if not sol.success:
+                raise RuntimeError(f"solve_ivp failed: {sol.message}")
+            inside = np.flatnonzero((tau_eval > t0) & (tau_eval <= t1)) if t0 > 0 else np.flatnonzero(tau_eval <= t1)
+            for j in inside:
+                yy = sol.sol(tau_eval[j] + shift)
+                e, e_dot, _ = self.excitation(tau_eval[j] + shift, om)
+                x[j] = self.A @ yy[:nb] - e
+                xd[j] = self.A @ yy[nb:] - e_dot
+            y = sol.sol(t1 + shift)
+            phase = om * (t1 + shift)
+        return x, xd
+
     def poincare(self, n_periods, rtol=1e-10, atol=1e-12, xi=None, omega_m=None, backlash=None):
         """(xbar, xbar') at tau_k = 2 pi k / Omega_1, k = 1..n_periods (section 7)."""
         om = self.omega_m if omega_m is None else float(omega_m)

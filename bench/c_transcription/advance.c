@@ -318,7 +318,8 @@ int64_t advance_c(int64_t n_samples, int64_t sub_steps, double dtau_sample, int6
     int64_t *R counters, int64_t max_splits, double *R out_tau, double *R out_x, double *R out_xd,
     double *R ev_tau, double *R ev_x, double *R ev_xd, int64_t ev_cap, double divergence_limit,
     int64_t *R turns, double *R out_phase, int64_t *R out_turns, const double *fault, double window,
-    const double *kick_dir, const double *kick_damp, int64_t *R ex_valid, double *R out_cs, int64_t *R ret)
+    const double *kick_dir, const double *kick_damp, int64_t *R ex_valid, double *R out_cs, int64_t *R pending,
+    int64_t *R ret)
 {
     T tt = {(int)nst, (int)nm, (int)nbod, (int)nc, bo, pl, mo, ms, mesh, omega, minv, acc0, shaft, fault, kick_dir, kick_damp, b};
     const T *t = &tt;
@@ -353,6 +354,7 @@ int64_t advance_c(int64_t n_samples, int64_t sub_steps, double dtau_sample, int6
                 if (h <= 1e-13*(1.0 + fabs(target))) break;
                 if (fabs(h - h_nom) <= 1e-12*h_nom) h = h_nom;
                 early = 0;
+                pending[0] = 0;
                 double hs;
                 if (method == 0) {
                     hs = h;
@@ -458,6 +460,7 @@ int64_t advance_c(int64_t n_samples, int64_t sub_steps, double dtau_sample, int6
                         else if (cand_sig[i] < 0.0) {
                             if (!early) { early = 1; for (int q = 0; q < nbod; q++) { w8[q] = u[q]; w9[q] = v[q]; } }
                             int l = cand[i];
+                            pending[1 + pending[0]] = l; pending[1 + nm + pending[0]] = mode[l]; pending[0]++;
                             switch_kick(t, l, mode[l], cand_mode[i], EX(ps,KAP,l), EX(ps,KD,l), xd1[l], xdd1[l], cand_sig[i], u, v);
                             counters[C_KICKS] += 1;
                         }

@@ -560,7 +560,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
             mesh, mesh_stage, omega, minv, acc0, body_offset, planets, mesh_offset, shaft,
             ex, w, wx, cm, sm, ce, se, pre,
             counters, max_splits, out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, divergence_limit,
-            turns, out_phase, out_turns, fault, window, kick_dir, kick_damp, ex_valid, out_cs):
+            turns, out_phase, out_turns, fault, window, kick_dir, kick_damp, ex_valid, out_cs, pending):
     """Advance by n_samples output samples; returns (samples done, events, status).
 
     Sample k of the run lies at tau = k * dtau_sample exactly (sample_index[0]
@@ -573,6 +573,8 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
     located after the fact; a change within ``window`` of a step's end is
     switched there with the correcting kick. (One function, not several: numba
     calls with dozens of array arguments cost reference counting.)
+    ``pending`` holds the switches made early in the last step: their count, meshes and
+    modes before the switch (w[8], w[9] then hold the state before their kicks).
     """
     nst = phase.shape[0]
     nm = mesh.shape[0]
@@ -621,6 +623,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                 if abs(h - h_nom) <= 1e-12 * h_nom:  # the nominal step, up to round-off in target
                     h = h_nom
                 early = False
+                pending[0] = 0
                 if method == METHOD_PLAIN:
                     hs = h
                     _prepare_outlined(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, phase, turns,
@@ -771,6 +774,11 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                                     w[8, q] = u[q]
                                     w[9, q] = v[q]
                             l = cand[i]
+                            # kept until the next step: the stepper takes these back when a parameter changes
+                            # between calls (the kick assumed the old dynamics up to the crossing)
+                            pending[1 + pending[0]] = l
+                            pending[1 + nm + pending[0]] = mode[l]
+                            pending[0] += 1
                             _switch_kick(l, mode[l], cand_mode[i], ex[ps, KAP, l], ex[ps, KD, l], xd1[l], xdd1[l],
                                          cand_sig[i], kick_dir, kick_damp, u, v)
                             counters[C_KICKS] += 1

@@ -121,6 +121,8 @@ class MeshStepper:
         # [0] = 0: the kernel recomputes the excitation at the start (after any change of phase or
         # excitation); [1]: which of its rows (0 or 2) holds the start
         self._ex_valid = np.zeros(2, dtype=np.int64)
+        # switches the kernel made early in the last step (count, meshes, modes before): see _take_back_early
+        self._pending = np.zeros(1 + 2 * nm, dtype=np.int64)
         self._counters = np.zeros(5, dtype=np.int64)
         self.stats = StepperStats()
         self._xi = params.xi
@@ -159,6 +161,7 @@ class MeshStepper:
         self._off = np.zeros(self._num_meshes)
         self._set_modes_from_state()
         self._ex_valid[0] = 0
+        self._pending[0] = 0
         self.initial_x, self.initial_xdot = self.mesh_state()
 
     def _set_modes_from_state(self, keep_within: float = 0.0) -> None:
@@ -233,6 +236,7 @@ class MeshStepper:
         if "mode" in state:
             self._set_modes(state["mode"])
         self._ex_valid[0] = 0
+        self._pending[0] = 0
 
     # ------------------------------------------------------------------ operating point
 
@@ -242,7 +246,11 @@ class MeshStepper:
 
     @xi.setter
     def xi(self, value: float) -> None:
-        self._xi = check_value("xi", value)
+        value = check_value("xi", value)
+        if value == self._xi:
+            return
+        self._take_back_early()
+        self._xi = value
         self._apply_xi()
 
     @property
@@ -251,7 +259,11 @@ class MeshStepper:
 
     @omega_m.setter
     def omega_m(self, value: float) -> None:
-        self._omega_m = check_value("omega_m", value)
+        value = check_value("omega_m", value)
+        if value == self._omega_m:
+            return
+        self._take_back_early()
+        self._omega_m = value
         self._apply_omega()
 
     @property
@@ -263,6 +275,7 @@ class MeshStepper:
         value = check_value("backlash", value)
         if value == self._backlash:
             return  # the same clearance: the contact modes, switched as the kernel switched them, stand
+        self._take_back_early()
         self._backlash = value
         self._set_modes_from_state(keep_within=max(self.switch_window, MIN_SWITCH_WINDOW) * self.step)
 
@@ -298,7 +311,10 @@ class MeshStepper:
 
     @fault_severity.setter
     def fault_severity(self, value: float) -> None:
-        self._fault_severity = check_value("fault_severity", value)
+        value = check_value("fault_severity", value)
+        if value != self._fault_severity:
+            self._take_back_early()
+        self._fault_severity = value
         self._apply_fault()
 
     @property
@@ -307,8 +323,29 @@ class MeshStepper:
 
     @wear_level.setter
     def wear_level(self, value: float) -> None:
-        self._wear_level = check_value("wear_level", value)
+        value = check_value("wear_level", value)
+        if value != self._wear_level:
+            self._take_back_early()
+        self._wear_level = value
         self._apply_wear()
+
+    def _take_back_early(self) -> None:
+        """Before the dynamics change between calls: take back the switches the kernel made early in the last
+        step, whose crossing lies after this call's end. Their kicks assumed the old dynamics up to the
+        crossing; the state before them is w[8], w[9]. The next call then switches those meshes anew."""
+        n = int(self._pending[0])
+        if n == 0:
+            return
+        nm = self._num_meshes
+        w = self._work["w"]
+        self.u, self.v = w[8].copy(), w[9].copy()
+        for i in range(n):
+            l, old = int(self._pending[1 + i]), int(self._pending[1 + nm + i])
+            self.mode[l] = old
+            self._act[l] = 1.0 if old != 0 else 0.0
+            self._off[l] = old * self._backlash
+        self._pending[0] = 0
+        self._ex_valid[0] = 0
 
     def _apply_fault(self) -> None:
         """Fill the fault table: which meshes the faulty tooth enters, and when (MODEL: tooth tracking)."""
@@ -462,7 +499,7 @@ class MeshStepper:
                 MAX_SPLITS_PER_STEP,
                 out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
                 self.turns, out_phase, out_turns, self._fault, max(self.switch_window, MIN_SWITCH_WINDOW) * self.step,
-                self._kick_dir, self._kick_damp, self._ex_valid, out_cs,
+                self._kick_dir, self._kick_damp, self._ex_valid, out_cs, self._pending,
             )
         self._sync_stats()
         # No per-call clean-up of the rigid velocity: A^T f has no rigid component, so

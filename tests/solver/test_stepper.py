@@ -288,3 +288,24 @@ def test_set_state_of_another_train_is_refused_unchanged():
         after = paper.get_state()
         assert all(np.array_equal(after[k], before[k]) for k in before), "refused before anything changed"
     assert np.all(np.isfinite(paper.advance(100).x))
+
+
+@pytest.mark.slow
+def test_speed_change_between_calls_meets_the_piecewise_reference():
+    """omega_m 1.06 -> 0.5 between calls, at max_step 0.06 (so the step's own error is small): a switch made
+    early at the end of the first call had its kick computed at the old speed; the stepper takes it back
+    before the change. Without that the first sample after the change was off by 3.5e-5 and the next 300
+    by up to 5.2e-4; with switch_window 0 (no early switches) 2.4e-6."""
+    st = stepper("max_step=0.06")
+    first = st.advance(300)
+    change = float(st.tau[0])
+    st.omega_m = 0.5
+    second = st.advance(300)
+    ref = reference_model.build(reference_model.load_params(PAPER))
+    tau = np.concatenate([first.tau, second.tau])
+    x_ref, _ = ref.solve_piecewise([(0.0, 0.1, 1.06, 1.0), (change, 0.1, 0.5, 1.0)], tau)
+    err = np.abs(np.concatenate([first.x, second.x]) - x_ref).max(axis=1)
+    print(f"speed change: error before {err[:300].max():.2e}, first sample after {err[300]:.2e}, "
+          f"after {err[300:].max():.2e}")
+    assert err[:300].max() < 1e-6
+    assert err[300:].max() < 2e-5
