@@ -332,7 +332,14 @@ def validate(values: Mapping[str, Any]) -> GearTrainParameters:
                 f"input_speed = {speed!r} rad/s gives omega_m = {omega:.9g}, but omega_m = {checked['omega_m']!r} "
                 "was also given; allowed: give one of them"
             )
-        checked["omega_m"] = _check_scalar(SPECS_BY_NAME["omega_m"], omega)
+        spec = SPECS_BY_NAME["omega_m"]
+        if not spec.low <= omega <= spec.high:  # say it in the input's terms: the speed that was given
+            per_omega = speed / omega
+            raise ParameterError(
+                f"input_speed = {speed!r} rad/s gives omega_m = {omega:.6g}; allowed: input_speed in "
+                f"[{spec.low * per_omega:.6g}, {spec.high * per_omega:.6g}] rad/s for this train "
+                f"(omega_m in [{spec.low:g}, {spec.high:g}])")
+        checked["omega_m"] = _check_scalar(spec, omega)
     return GearTrainParameters(**checked)
 
 

@@ -433,3 +433,10 @@ def test_replace_validates(paper):
 def test_replace_normalises_lists_to_tuples(paper):
     changed = paper.replace(k_sp=[4e8, 4e8])
     assert changed.k_sp == (4e8, 4e8) and isinstance(changed.k_sp, tuple)
+
+
+def test_input_speed_out_of_range_is_refused_in_its_own_terms():
+    # the limits are omega_m's, turned into speeds of this train (0.001 and 20 times w_d (Zs + Zr) / (Zs Zr))
+    message = refuse(["input_speed=1e5"], "input_speed = 100000.0 rad/s", "gives omega_m = 33.9",
+                     "[2.94667, 58933.4] rad/s")
+    assert "omega_m = 33.9366: above" not in message
