@@ -309,3 +309,21 @@ def test_speed_change_between_calls_meets_the_piecewise_reference():
           f"after {err[300:].max():.2e}")
     assert err[:300].max() < 1e-6
     assert err[300:].max() < 2e-5
+
+
+def test_setters_and_advance_refuse_what_the_kernel_cannot_take():
+    from gear_dynamics_ros.model.parameters import ParameterError
+
+    st = stepper()
+    for name, value in (("switch_window", float("nan")), ("switch_window", 5.0), ("input_speed", True),
+                        ("omega_m", 1e-300), ("omega_m", 0.0)):
+        with pytest.raises(ParameterError, match=name):
+            setattr(st, name, value)
+    for n in (2.7, "5", True, -1):
+        with pytest.raises(ValueError, match="whole number"):
+            st.advance(n)
+    st.xi, st.omega_m = np.float32(0.05), np.int64(1)  # numpy numbers are numbers
+    assert st.xi == pytest.approx(0.05) and st.omega_m == 1.0
+    assert st.switch_window == 0.5 and len(st.advance(np.int64(3))) == 3 and len(st.advance(4.0)) == 4
+    with pytest.raises(ParameterError, match="max_step"):
+        stepper("max_step=1e-12")
