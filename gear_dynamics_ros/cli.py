@@ -56,26 +56,6 @@ def run_simulation(stepper: MeshStepper, n_samples: int, transient_samples: int)
     )
 
 
-def _savez(fh, stepper: MeshStepper, block: SampleBlock, t: np.ndarray, channels: list[str], params: dict) -> None:
-    np.savez_compressed(
-        fh,
-        t=t,
-        tau=block.tau,
-        x=block.x,
-        xdot=block.xdot,
-        channels=np.array(channels),
-        poincare_tau=block.poincare_tau,
-        poincare_x=block.poincare_x,
-        poincare_xdot=block.poincare_xdot,
-        parameters=np.array(json.dumps(params)),
-        w_d=stepper.train.w_d,
-        sample_rate=stepper.sample_rate,
-        initial_x=stepper.initial_x,
-        initial_xdot=stepper.initial_xdot,
-        **{f"param_{k}": np.asarray(v) for k, v in params.items()},
-    )
-
-
 def _write_output(path: Path, stepper: MeshStepper, block: SampleBlock) -> None:
     channels = list(stepper.train.channels)
     t = stepper.seconds(block.tau)
@@ -83,7 +63,23 @@ def _write_output(path: Path, stepper: MeshStepper, block: SampleBlock) -> None:
     if suffix == ".npz":
         params = stepper.params.as_dict()
         with path.open("wb") as fh:  # a file object: numpy would append .npz to a name ending in .NPZ
-            _savez(fh, stepper, block, t, channels, params)
+            np.savez_compressed(
+                fh,
+                t=t,
+                tau=block.tau,
+                x=block.x,
+                xdot=block.xdot,
+                channels=np.array(channels),
+                poincare_tau=block.poincare_tau,
+                poincare_x=block.poincare_x,
+                poincare_xdot=block.poincare_xdot,
+                parameters=np.array(json.dumps(params)),
+                w_d=stepper.train.w_d,
+                sample_rate=stepper.sample_rate,
+                initial_x=stepper.initial_x,
+                initial_xdot=stepper.initial_xdot,
+                **{f"param_{k}": np.asarray(v) for k, v in params.items()},
+            )
     elif suffix == ".csv":
         header = ",".join(["t", "tau"] + channels + [c.replace("x_", "xdot_", 1) for c in channels])
         np.savetxt(path, np.column_stack([t, block.tau, block.x, block.xdot]), delimiter=",", header=header,

@@ -104,7 +104,7 @@ def sim_node_overrides(params_file: Path, sets: list[str]) -> list[str]:
     from ..model.parameters import DERIVED_INPUTS, SPECS_BY_NAME, load_parameters, parse_assignment
     from .sim_node import NODE_PARAMETERS, _ros_value, check_node_value
 
-    model: list[tuple[str, str]] = []
+    model: list[tuple[str, str, Any]] = []
     args: list[str] = []
     for text in sets:
         key, value = parse_assignment(text, NODE_PARAMETERS)
@@ -114,13 +114,11 @@ def sim_node_overrides(params_file: Path, sets: list[str]) -> list[str]:
                 raise ParameterError(f"--set {text!r}: {reason}")
             args += ["-p", f"{key}:={_ros_literal(value if isinstance(value, bool) else float(value))}"]
         else:
-            model.append((key, text))
-    checked = load_parameters([params_file], [text for _, text in model]).as_dict()
-    for key, text in model:
-        if key in DERIVED_INPUTS:
-            value = float(parse_assignment(text)[1])  # checked above: load_parameters derived omega_m from it
-        else:
-            value = _ros_value(SPECS_BY_NAME[key], checked[key])
+            model.append((key, text, value))
+    checked = load_parameters([params_file], [text for _, text, _ in model]).as_dict()
+    for key, _, value in model:
+        # input_speed: checked by load_parameters, which derived omega_m from it
+        value = float(value) if key in DERIVED_INPUTS else _ros_value(SPECS_BY_NAME[key], checked[key])
         args += ["-p", f"{key}:={_ros_literal(value)}"]
     return args
 

@@ -129,10 +129,10 @@ class _BackgroundWriter:
 
 
 class McapRecording:
+    """The recording half of a node (see the module for what the host provides)."""
+
     #: appended to a recording error in the log: what the node does about it
     RECORD_RETRY_NOTE = "; retrying every 10 s"
-
-    """The recording half of a node (see the module for what the host provides)."""
 
     def _init_recording(self) -> None:
         self._recorder: Any = None
