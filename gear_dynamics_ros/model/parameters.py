@@ -325,22 +325,35 @@ def validate(values: Mapping[str, Any]) -> GearTrainParameters:
                              f"({checked['fault_gear']} of stage {n + 1} has {checked[teeth][n]} teeth)")
 
     if input_speed is not None:
-        speed = _check_scalar(ParameterSpec("input_speed", "float", "rad/s", "", positive=True, high=1e5), input_speed)
-        omega = mesh_frequency_from_input_speed(checked, speed)
+        speed_per_omega = 1.0 / mesh_frequency_from_input_speed(checked, 1.0)
+        reason = input_speed_refusal(input_speed, speed_per_omega)
+        if reason:
+            raise ParameterError(reason)
+        speed = float(input_speed)
+        omega = speed / speed_per_omega
         if "omega_m" in checked and not math.isclose(omega, checked["omega_m"], rel_tol=1e-9):
             raise ParameterError(
                 f"input_speed = {speed!r} rad/s gives omega_m = {omega:.9g}, but omega_m = {checked['omega_m']!r} "
                 "was also given; allowed: give one of them"
             )
-        spec = SPECS_BY_NAME["omega_m"]
-        if not spec.low <= omega <= spec.high:  # say it in the input's terms: the speed that was given
-            per_omega = speed / omega
-            raise ParameterError(
-                f"input_speed = {speed!r} rad/s gives omega_m = {omega:.6g}; allowed: input_speed in "
-                f"[{spec.low * per_omega:.6g}, {spec.high * per_omega:.6g}] rad/s for this train "
-                f"(omega_m in [{spec.low:g}, {spec.high:g}])")
-        checked["omega_m"] = _check_scalar(spec, omega)
+        checked["omega_m"] = _check_scalar(SPECS_BY_NAME["omega_m"], omega)
     return GearTrainParameters(**checked)
+
+
+def input_speed_refusal(value: Any, speed_per_omega: float) -> str | None:
+    """Why a sun-1 speed (rad/s) is refused, None if it is allowed: omega_m's range, said in speeds of the train
+    with speed_per_omega rad/s per unit of omega_m. validate, MeshStepper.input_speed and sim_node share it."""
+    spec = SPECS_BY_NAME["omega_m"]
+    allowed = (f"allowed: input_speed in [{spec.low * speed_per_omega:.6g}, {spec.high * speed_per_omega:.6g}] "
+               f"rad/s for this train (omega_m in [{spec.low:g}, {spec.high:g}])")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return f"input_speed = {value!r}: wrong type {type(value).__name__}; {allowed}"
+    if not math.isfinite(value):
+        return f"input_speed = {value!r} rad/s: not a finite number; {allowed}"
+    omega = float(value) / speed_per_omega
+    if not spec.low <= omega <= spec.high:
+        return f"input_speed = {value!r} rad/s gives omega_m = {omega:.6g}; {allowed}"
+    return None
 
 
 # ---------------------------------------------------------------- files and --set

@@ -60,6 +60,7 @@ from ..model.parameters import (
     ParameterError,
     ParameterSpec,
     default_preset_path,
+    input_speed_refusal,
     read_parameter_file,
     validate,
 )
@@ -168,10 +169,11 @@ class SimNode(Node):
 
         self._stepper = MeshStepper(self._params)
         train = self._stepper.train
-        self._max_speed = train.input_speed(SPECS_BY_NAME["omega_m"].high)
+        omega_spec = SPECS_BY_NAME["omega_m"]
+        low, high = train.input_speed(omega_spec.low), train.input_speed(omega_spec.high)
         speed_desc = descriptor(
             "input_speed", "float", "rad/s", "angular speed of sun 1; the same value as omega_m (set either)",
-            0.0, self._max_speed, True, f"a finite speed in (0, {self._max_speed:g}] rad/s",
+            low, high, True, f"a finite speed in [{low:.6g}, {high:.6g}] rad/s",
         )
         derived = train.input_speed(self._params.omega_m)
         speed = self.declare_parameter("input_speed", derived, speed_desc).value
@@ -350,14 +352,7 @@ class SimNode(Node):
     # ------------------------------------------------------------------ inputs
 
     def _check_speed(self, value: Any) -> str | None:
-        allowed = f"allowed: a finite speed in (0, {self._max_speed:g}] rad/s"
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return f"input_speed = {value!r}: wrong type {type(value).__name__}; {allowed}"
-        if not math.isfinite(value):
-            return f"input_speed = {value!r} rad/s: not a finite number; {allowed}"
-        if not 0.0 < value <= self._max_speed:
-            return f"input_speed = {value!r} rad/s: out of range; {allowed}"
-        return None
+        return input_speed_refusal(value, self._stepper.train.input_speed(1.0))
 
     def _refuse(self, source: str, reason: str) -> None:
         self._refused += 1

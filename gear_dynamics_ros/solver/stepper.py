@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model.parameters import SPECS_BY_NAME, GearTrainParameters, ParameterError, check_value
+from ..model.parameters import GearTrainParameters, ParameterError, check_value, input_speed_refusal
 from ..model.train import SHAFT, GearTrain, build_train
 from . import kernel
 
@@ -295,13 +295,9 @@ class MeshStepper:
 
     @input_speed.setter
     def input_speed(self, value: float) -> None:
-        spec = SPECS_BY_NAME["omega_m"]
-        low, high = self.train.input_speed(spec.low), self.train.input_speed(spec.high)
-        allowed = f"allowed: a finite speed in [{low:.6g}, {high:.6g}] rad/s (omega_m in [{spec.low:g}, {spec.high:g}])"
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-            raise ParameterError(f"input_speed = {value!r}: {allowed}")
-        if not low <= value <= high:
-            raise ParameterError(f"input_speed = {value!r} rad/s: out of range; {allowed}")
+        reason = input_speed_refusal(value, self.train.input_speed(1.0))
+        if reason:
+            raise ParameterError(reason)
         self.omega_m = self.train.omega_from_input_speed(float(value))
 
     @property
