@@ -106,7 +106,7 @@ def advance_c(lib: ctypes.CDLL, st: MeshStepper, n_samples: int) -> SampleBlock:
         p(st._counters), i64(stepper_module.MAX_SPLITS_PER_STEP), p(out_tau), p(out_x), p(out_xd),
         p(ev_tau), p(ev_x), p(ev_xd), i64(max_ev), f64(stepper_module.DIVERGENCE_LIMIT),
         p(st.turns), p(out_phase), p(out_turns), p(st._fault),
-        f64(max(st.switch_window, stepper_module.MIN_SWITCH_WINDOW) * st.step),
+        f64(st._window_tau()),
         p(st._kick_dir), p(st._kick_damp), p(st._ex_valid), p(out_cs), p(st._pending), p(ret))
     if done < 0:
         raise ValueError("train too large for the C transcription (at most 8 stages and 64 meshes)")

@@ -132,7 +132,7 @@ class MeshStepper:
         #: correcting kick (kernel._switch_kick), earlier ones cut the step at the predicted crossing.
         #: Larger is faster; each switch decision is a (small) discontinuity of the numerical map, so
         #: Lyapunov estimates set it near 0 (analysis.sections.gear_lyapunov).
-        self.switch_window = check_value("switch_window", params.switch_window)
+        self.switch_window = params.switch_window  # checked by the property
         self._omega = np.empty(nst)
         self._apply_xi()
         self._apply_omega()
@@ -277,7 +277,7 @@ class MeshStepper:
             return  # the same clearance: the contact modes, switched as the kernel switched them, stand
         self._take_back_early()
         self._backlash = value
-        self._set_modes_from_state(keep_within=max(self.switch_window, MIN_SWITCH_WINDOW) * self.step)
+        self._set_modes_from_state(keep_within=self._window_tau())
 
     @property
     def switch_window(self) -> float:
@@ -287,6 +287,10 @@ class MeshStepper:
     @switch_window.setter
     def switch_window(self, value: float) -> None:
         self._switch_window = check_value("switch_window", value)
+
+    def _window_tau(self) -> float:
+        """The switch window in tau, as the kernel uses it."""
+        return max(self._switch_window, MIN_SWITCH_WINDOW) * self.step
 
     @property
     def input_speed(self) -> float:
@@ -399,22 +403,15 @@ class MeshStepper:
         explicit RK4 grows without bound, or, held in by the backlash, gives a plausible but wrong motion
         (strong damping, many planets, a long max_step). Which modes occur in between lie between these two."""
         nm, nbod = self._num_meshes, self.train.num_bodies
-        ex = np.zeros((3, 5, nm))
-        ex[:, kernel.KAP, :] = self._mesh[:, kernel.KM] + np.hypot(self._mesh[:, kernel.KRE], self._mesh[:, kernel.KIM])
-        pre = np.zeros((3, 3, nm))
-        acc = np.zeros((1, nbod))
-        zero = np.zeros(nbod)
-        frame = (self._minv, zero, self._body_offset, self._planets, self._mesh_offset, self._shaft, acc, 0)
+        kappa = self._mesh[:, kernel.KM] + np.hypot(self._mesh[:, kernel.KRE], self._mesh[:, kernel.KIM])
         rates = []
         for act in (np.ones(nm), np.zeros(nm)):
-            kernel.fill_frozen(ex, 0, act, np.zeros(nm), self._mesh, pre)
             lin = np.zeros((2 * nbod, 2 * nbod))
             lin[:nbod, nbod:] = np.eye(nbod)
             for j in range(2 * nbod):
                 y = np.zeros(2 * nbod)
                 y[j] = 1.0
-                kernel.rhs_frozen(y[:nbod], y[nbod:], pre, 0, *frame)
-                lin[nbod:, j] = acc[0]
+                lin[nbod:, j] = self._frozen_accel(kappa, act, np.zeros(nm), y[:nbod], y[nbod:])
             rates.append(np.linalg.eigvals(lin))
         lam = np.concatenate(rates)
         # the rigid mode and, without contact, free planets have lambda = 0 (to round-off): the exact motion
@@ -428,28 +425,33 @@ class MeshStepper:
             sub = sub + 1 if sub < 16 else math.ceil(sub * 1.1)
         raise ParameterError(f"xi = {self._xi!r}: no stable RK4 step found (fastest rate {np.abs(lam).max():.3g})")
 
-    def _fill_kick_tables(self) -> None:
-        """Per mesh: the body accelerations a unit mesh force causes (g), and A_vv g, their rate of change
-        through the damping. The kernel's switching kick (kernel._switch_kick) is built from them; both are
-        taken from the kernel's own frozen-mode right-hand side, so they follow its conventions by construction."""
+    def _frozen_accel(self, kappa: np.ndarray | float, act: np.ndarray, off: np.ndarray, u: np.ndarray,
+                      v: np.ndarray) -> np.ndarray:
+        """Body accelerations from the kernel's own frozen-mode right-hand side (no external load) at u, v, with
+        stiffness factors kappa, contact factors act and offsets off per mesh: what the kick tables and the
+        stability limit are built from, so they follow the kernel's conventions by construction."""
         nm, nbod = self._num_meshes, self.train.num_bodies
         ex = np.zeros((3, 5, nm))
-        ex[:, kernel.KAP, :] = 1.0
+        ex[:, kernel.KAP, :] = kappa
         pre = np.zeros((3, 3, nm))
-        zero = np.zeros(nbod)
         acc = np.zeros((1, nbod))
+        kernel.fill_frozen(ex, 0, act, off, self._mesh, pre)
+        kernel.rhs_frozen(u, v, pre, 0, self._minv, np.zeros(nbod), self._body_offset, self._planets,
+                          self._mesh_offset, self._shaft, acc, 0)
+        return acc[0]
+
+    def _fill_kick_tables(self) -> None:
+        """Per mesh: the body accelerations a unit mesh force causes (g), and A_vv g, their rate of change
+        through the damping. The kernel's switching kick (kernel._switch_kick) is built from them."""
+        nm, nbod = self._num_meshes, self.train.num_bodies
+        zero = np.zeros(nbod)
         self._kick_dir = np.zeros((nm, nbod))
         self._kick_damp = np.zeros((nm, nbod))
-        frame = (self._minv, zero, self._body_offset, self._planets, self._mesh_offset, self._shaft, acc, 0)
         for l in range(nm):
             act, off = np.zeros(nm), np.zeros(nm)
             act[l], off[l] = 1.0, -1.0  # force kappa (x - off) = 1 at x = 0
-            kernel.fill_frozen(ex, 0, act, off, self._mesh, pre)
-            kernel.rhs_frozen(zero, zero, pre, 0, *frame)
-            self._kick_dir[l] = acc[0]
-            kernel.fill_frozen(ex, 0, np.zeros(nm), off, self._mesh, pre)  # damping forces only
-            kernel.rhs_frozen(zero, self._kick_dir[l], pre, 0, *frame)
-            self._kick_damp[l] = acc[0]
+            self._kick_dir[l] = self._frozen_accel(1.0, act, off, zero, zero)
+            self._kick_damp[l] = self._frozen_accel(1.0, np.zeros(nm), off, zero, self._kick_dir[l])  # damping only
 
     def _apply_omega(self) -> None:
         self._ex_valid[0] = 0
@@ -494,7 +496,7 @@ class MeshStepper:
                 w["ex"], w["w"], w["wx"], w["cm"], w["sm"], w["ce"], w["se"], w["pre"], self._counters,
                 MAX_SPLITS_PER_STEP,
                 out_tau, out_x, out_xd, ev_tau, ev_x, ev_xd, DIVERGENCE_LIMIT,
-                self.turns, out_phase, out_turns, self._fault, max(self.switch_window, MIN_SWITCH_WINDOW) * self.step,
+                self.turns, out_phase, out_turns, self._fault, self._window_tau(),
                 self._kick_dir, self._kick_damp, self._ex_valid, out_cs, self._pending,
             )
         self._sync_stats()
