@@ -374,16 +374,18 @@ class Reference:
                         dense_output=False, rtol=rtol, atol=atol)
         if not sol.success:
             raise RuntimeError(f"solve_ivp failed: {sol.message}")
-        nb = self.n_bodies
-        U, Ud = sol.y[:nb].T, sol.y[nb:].T
         x = np.empty((tau_eval.size, self.n_coords))
         xd = np.empty_like(x)
         for j, tau in enumerate(sol.t):
-            e, e_dot, _ = self.excitation(tau, omega_m)
-            x[j] = self.A @ U[j] - e
-            xd[j] = self.A @ Ud[j] - e_dot
+            x[j], xd[j] = self._mesh_coordinates(sol.y[:, j], tau, omega_m)
         self.last_nfev = sol.nfev
         return x, xd
+
+    def _mesh_coordinates(self, y, tau, omega_m):
+        """(xbar, xbar') from the body state y = [ubar, ubar'] at tau (section 2: x = A u - e)."""
+        nb = self.n_bodies
+        e, e_dot, _ = self.excitation(tau, omega_m)
+        return self.A @ y[:nb] - e, self.A @ y[nb:] - e_dot
 
     def solve_piecewise(self, segments, tau_eval, rtol=1e-11, atol=1e-13):
         """(xbar, xbar') at tau_eval for an operating point that changes at given instants.
@@ -394,8 +396,7 @@ class Reference:
         with its time shifted to continue the phase.
         """
         tau_eval = np.asarray(tau_eval, dtype=float)
-        nb = self.n_bodies
-        _, xi0, om0, _ = segments[0]
+        om0 = segments[0][2]
         u0, u0_dot, _, _ = self.initial_state(om0)
         y = np.concatenate([u0, u0_dot])
         x = np.empty((tau_eval.size, self.n_coords))
@@ -410,10 +411,7 @@ class Reference:
                 raise RuntimeError(f"solve_ivp failed: {sol.message}")
             inside = np.flatnonzero((tau_eval > t0) & (tau_eval <= t1)) if t0 > 0 else np.flatnonzero(tau_eval <= t1)
             for j in inside:
-                yy = sol.sol(tau_eval[j] + shift)
-                e, e_dot, _ = self.excitation(tau_eval[j] + shift, om)
-                x[j] = self.A @ yy[:nb] - e
-                xd[j] = self.A @ yy[nb:] - e_dot
+                x[j], xd[j] = self._mesh_coordinates(sol.sol(tau_eval[j] + shift), tau_eval[j] + shift, om)
             y = sol.sol(t1 + shift)
             phase = om * (t1 + shift)
         return x, xd

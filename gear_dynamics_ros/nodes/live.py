@@ -24,7 +24,6 @@ import numpy as np
 
 from ..model.parameters import ParameterError, default_preset_path
 
-
 #: the longest start-up accepted (s), and the file size (bytes) taken as "the stream is being recorded": the
 #: recorder writes its first chunk (1 MB) after about 40 ms of stream
 START_UP_LIMIT_S = 60.0
