@@ -541,10 +541,15 @@ def _prepare(h, h_nom, rot, c, s, omega, mesh_stage, mesh, ex, cm, sm, ce, se, p
 # helper there: numba's inlining, not LLVM, is where most of advance's compile time goes, and it repeats
 # for every site (first compile about 101-116 s -> 60-85 s; run time within 1-5 %, outputs bitwise
 # identical).
-_rk4_outlined = _jit(rk4.py_func)
-_prepare_outlined = _jit(_prepare.py_func)
-_mesh_state_outlined = _jit(mesh_state.py_func)
-_crossing_outlined = _jit(_crossing.py_func)
+def _outlined(fn):
+    # with NUMBA_DISABLE_JIT (debugging in plain Python) the decorators return the function itself
+    return _jit(getattr(fn, "py_func", fn))
+
+
+_rk4_outlined = _outlined(rk4)
+_prepare_outlined = _outlined(_prepare)
+_mesh_state_outlined = _outlined(mesh_state)
+_crossing_outlined = _outlined(_crossing)
 
 
 @_jit
