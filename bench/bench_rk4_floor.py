@@ -41,66 +41,70 @@ _fast = nb.njit(nogil=True, fastmath={"contract", "arcp"})
 _inline = nb.njit(nogil=True, inline="always", fastmath={"contract", "arcp"})
 
 
+# coefficient rows of FloorRK4.coef, per lane: mean stiffness, Re/Im of the stiffness phasor, Re/Im of the
+# error phasor, each for the sun mesh (even row) and the ring mesh (odd row)
+KM_S, KM_R, KC_S, KC_R, KS_S, KS_R, PC_S, PC_R, PS_S, PS_R = range(10)
+
+
 @_inline
-def _excite(c, s, lane_stage, om, km_s, km_r, kc_s, kc_r, ks_s, ks_r, pc_s, pc_r, ps_s, ps_r,
-            k_s, k_r, e_s, e_r, ed_s, ed_r):
-    """kappa, ebar and debar/dtau of every lane's sun and ring mesh from the stage phases' cos, sin."""
+def _excite(c, s, lane_stage, om, coef, kap, e, ed):
+    """kappa, ebar and debar/dtau of every lane's sun mesh (row 0) and ring mesh (row 1)."""
     for i in range(lane_stage.shape[0]):
         n = lane_stage[i]
         cn, sn, wn = c[n], s[n], om[n]
-        k_s[i] = km_s[i] + kc_s[i] * cn - ks_s[i] * sn
-        k_r[i] = km_r[i] + kc_r[i] * cn - ks_r[i] * sn
-        e_s[i] = pc_s[i] * sn + ps_s[i] * cn
-        e_r[i] = pc_r[i] * sn + ps_r[i] * cn
-        ed_s[i] = wn * (pc_s[i] * cn - ps_s[i] * sn)
-        ed_r[i] = wn * (pc_r[i] * cn - ps_r[i] * sn)
+        kap[0, i] = coef[KM_S, i] + coef[KC_S, i] * cn - coef[KS_S, i] * sn
+        kap[1, i] = coef[KM_R, i] + coef[KC_R, i] * cn - coef[KS_R, i] * sn
+        e[0, i] = coef[PC_S, i] * sn + coef[PS_S, i] * cn
+        e[1, i] = coef[PC_R, i] * sn + coef[PS_R, i] * cn
+        ed[0, i] = wn * (coef[PC_S, i] * cn - coef[PS_S, i] * sn)
+        ed[1, i] = wn * (coef[PC_R, i] * cn - coef[PS_R, i] * sn)
 
 
 @_inline
-def _rhs(y, a, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, z_s, z_r, shaft, shaft_d, b,
-         k_s, k_r, e_s, e_r, ed_s, ed_r, f_s, f_c):
-    """Accelerations a of state y = [u planets (nl), u suns (nst), u carriers (nst), then the same for v]."""
-    nb_ = nl + 2 * nst
+def _rhs(u, v, a, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f):
+    """Accelerations a of u = [planet lanes (nl), suns (nst), carriers (nst)], velocities v."""
     for i in range(nl):
         n = lane_stage[i]
-        us, uc = y[nl + n], y[nl + nst + n]
-        vs, vc = y[nb_ + nl + n], y[nb_ + nl + nst + n]
-        up, vp = y[i], y[nb_ + i]
-        xs = us - up - uc - e_s[i]
-        xr = up - uc - e_r[i]
-        gs = xs - min(max(xs, -b), b)
-        gr = xr - min(max(xr, -b), b)
-        fs = k_s[i] * gs + z_s[i] * (vs - vp - vc - ed_s[i])
-        fr = k_r[i] * gr + z_r[i] * (vp - vc - ed_r[i])
+        us, uc = u[nl + n], u[nl + nst + n]
+        vs, vc = v[nl + n], v[nl + nst + n]
+        up, vp = u[i], v[i]
+        xs = us - up - uc - e[0, i]
+        xr = up - uc - e[1, i]
+        # g(x) = x - clip(x, -b, b) without branches: contact changes are too irregular to predict, and
+        # with min/max the floor was 17 % slower
+        gs = xs - 0.5 * (abs(xs + b) - abs(xs - b))
+        gr = xr - 0.5 * (abs(xr + b) - abs(xr - b))
+        fs = kap[0, i] * gs + zeta[0, i] * (vs - vp - vc - ed[0, i])
+        fr = kap[1, i] * gr + zeta[1, i] * (vp - vc - ed[1, i])
         a[i] = acc0[i] + minv[i] * (fs - fr)
-        f_s[i] = fs
-        f_c[i] = fs + fr
+        f[0, i] = fs
+        f[1, i] = fs + fr
     for n in range(nst):
         ss = 0.0
         sc = 0.0
         for i in range(lane_first[n], lane_first[n] + lane_count[n]):
-            ss += f_s[i]
-            sc += f_c[i]
+            ss += f[0, i]
+            sc += f[1, i]
         a[nl + n] = acc0[nl + n] - minv[nl + n] * ss
         a[nl + nst + n] = acc0[nl + nst + n] + minv[nl + nst + n] * sc
     for n in range(nst - 1):  # shaft: carrier n to sun n + 1
-        f = shaft[n] * (y[nl + nst + n] - y[nl + n + 1]) + shaft_d[n] * (y[nb_ + nl + nst + n] - y[nb_ + nl + n + 1])
-        a[nl + nst + n] -= minv[nl + nst + n] * f
-        a[nl + n + 1] += minv[nl + n + 1] * f
+        fsh = shaft[0, n] * (u[nl + nst + n] - u[nl + n + 1]) + shaft[1, n] * (v[nl + nst + n] - v[nl + n + 1])
+        a[nl + nst + n] -= minv[nl + nst + n] * fsh
+        a[nl + n + 1] += minv[nl + n + 1] * fsh
 
 
 @_fast
-def floor_advance(n_samples, sub_steps, dtau_sample, y, c, s, om, lane_stage, lane_first, lane_count, minv, acc0,
-                  km_s, km_r, kc_s, kc_r, ks_s, ks_r, pc_s, pc_r, ps_s, ps_r, z_s, z_r, shaft, shaft_d, b,
-                  out_sun, out_ring, out_shaft, work):
-    """Plain RK4, sub_steps per sample; per sample the mesh displacements and velocities, in lane order
-    (out_sun, out_ring: [sample, 0 or 1 (x or xdot), lane]) and the shafts'."""
+def floor_advance(n_samples, sub_steps, dtau_sample, u, v, c, s, om, lane_stage, lane_first, lane_count, minv, acc0,
+                  coef, zeta, shaft, b, out_lanes, out_shaft, work, lane_work):
+    """Plain RK4, sub_steps per sample. Per sample: out_lanes[k] = (x, xdot) of the sun meshes, then of the
+    ring meshes, by lane; out_shaft[k] = (x, xdot) of the shafts."""
     nl = lane_stage.shape[0]
     nst = c.shape[0]
+    nb_ = u.shape[0]
     h = dtau_sample / sub_steps
     hh, h6 = 0.5 * h, h / 6.0
-    k1, k2, k3, k4, yt, vst = work[0], work[1], work[2], work[3], work[4], work[13]
-    k_s, k_r, e_s, e_r, ed_s, ed_r, f_s, f_c = work[5], work[6], work[7], work[8], work[9], work[10], work[11], work[12]
+    a0, a1, a2, a3, tu, v1, v2, v3 = work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7]
+    kap, e, ed, f = lane_work[0], lane_work[1], lane_work[2], lane_work[3]
     rc = np.empty(nst)
     rs = np.empty(nst)
     cm = np.empty(nst)
@@ -110,7 +114,6 @@ def floor_advance(n_samples, sub_steps, dtau_sample, y, c, s, om, lane_stage, la
     for n in range(nst):
         rc[n] = math.cos(0.5 * om[n] * h)
         rs[n] = math.sin(0.5 * om[n] * h)
-    nb_ = nl + 2 * nst
     for k in range(n_samples):
         for _ in range(sub_steps):
             for n in range(nst):
@@ -118,50 +121,40 @@ def floor_advance(n_samples, sub_steps, dtau_sample, y, c, s, om, lane_stage, la
                 sm[n] = s[n] * rc[n] + c[n] * rs[n]
                 ce[n] = cm[n] * rc[n] - sm[n] * rs[n]
                 se[n] = sm[n] * rc[n] + cm[n] * rs[n]
-            _excite(c, s, lane_stage, om, km_s, km_r, kc_s, kc_r, ks_s, ks_r, pc_s, pc_r, ps_s, ps_r,
-                    k_s, k_r, e_s, e_r, ed_s, ed_r)
-            _rhs(y, k1, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, z_s, z_r, shaft, shaft_d, b,
-                 k_s, k_r, e_s, e_r, ed_s, ed_r, f_s, f_c)
+            _excite(c, s, lane_stage, om, coef, kap, e, ed)
+            _rhs(u, v, a0, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f)
             for j in range(nb_):
-                yt[j] = y[j] + hh * y[nb_ + j]
-                yt[nb_ + j] = y[nb_ + j] + hh * k1[j]
-            _excite(cm, sm, lane_stage, om, km_s, km_r, kc_s, kc_r, ks_s, ks_r, pc_s, pc_r, ps_s, ps_r,
-                    k_s, k_r, e_s, e_r, ed_s, ed_r)
-            _rhs(yt, k2, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, z_s, z_r, shaft, shaft_d, b,
-                 k_s, k_r, e_s, e_r, ed_s, ed_r, f_s, f_c)
+                tu[j] = u[j] + hh * v[j]
+                v1[j] = v[j] + hh * a0[j]
+            _excite(cm, sm, lane_stage, om, coef, kap, e, ed)
+            _rhs(tu, v1, a1, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f)
             for j in range(nb_):
-                vst[j] = yt[nb_ + j]  # stage-2 velocity, kept for the final sum
-                yt[j] = y[j] + hh * vst[j]
-                yt[nb_ + j] = y[nb_ + j] + hh * k2[j]
-            _rhs(yt, k3, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, z_s, z_r, shaft, shaft_d, b,
-                 k_s, k_r, e_s, e_r, ed_s, ed_r, f_s, f_c)
+                tu[j] = u[j] + hh * v1[j]
+                v2[j] = v[j] + hh * a1[j]
+            _rhs(tu, v2, a2, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f)
             for j in range(nb_):
-                vst[nb_ + j] = yt[nb_ + j]  # stage-3 velocity
-                yt[j] = y[j] + h * yt[nb_ + j]
-                yt[nb_ + j] = y[nb_ + j] + h * k3[j]
-            _excite(ce, se, lane_stage, om, km_s, km_r, kc_s, kc_r, ks_s, ks_r, pc_s, pc_r, ps_s, ps_r,
-                    k_s, k_r, e_s, e_r, ed_s, ed_r)
-            _rhs(yt, k4, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, z_s, z_r, shaft, shaft_d, b,
-                 k_s, k_r, e_s, e_r, ed_s, ed_r, f_s, f_c)
+                tu[j] = u[j] + h * v2[j]
+                v3[j] = v[j] + h * a2[j]
+            _excite(ce, se, lane_stage, om, coef, kap, e, ed)
+            _rhs(tu, v3, a3, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f)
             for j in range(nb_):
-                v0 = y[nb_ + j]
-                y[j] += h6 * (v0 + 2.0 * vst[j] + 2.0 * vst[nb_ + j] + yt[nb_ + j])
-                y[nb_ + j] = v0 + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+                u[j] += h6 * (v[j] + 2.0 * v1[j] + 2.0 * v2[j] + v3[j])
+                v[j] += h6 * (a0[j] + 2.0 * a1[j] + 2.0 * a2[j] + a3[j])
             for n in range(nst):
                 c[n] = ce[n]
                 s[n] = se[n]
-        # the sample: ebar at the end of the last step is in e_s, e_r (ce, se)
+        # the sample; e, ed hold the excitation at the end of the last step
         for i in range(nl):
             n = lane_stage[i]
-            us, uc = y[nl + n], y[nl + nst + n]
-            vs, vc = y[nb_ + nl + n], y[nb_ + nl + nst + n]
-            out_sun[k, 0, i] = us - y[i] - uc - e_s[i]
-            out_sun[k, 1, i] = vs - y[nb_ + i] - vc - ed_s[i]
-            out_ring[k, 0, i] = y[i] - uc - e_r[i]
-            out_ring[k, 1, i] = y[nb_ + i] - vc - ed_r[i]
+            us, uc = u[nl + n], u[nl + nst + n]
+            vs, vc = v[nl + n], v[nl + nst + n]
+            out_lanes[k, 0, i] = us - u[i] - uc - e[0, i]
+            out_lanes[k, 1, i] = vs - v[i] - vc - ed[0, i]
+            out_lanes[k, 2, i] = u[i] - uc - e[1, i]
+            out_lanes[k, 3, i] = v[i] - vc - ed[1, i]
         for n in range(nst - 1):
-            out_shaft[k, 0, n] = y[nl + nst + n] - y[nl + n + 1]
-            out_shaft[k, 1, n] = y[nb_ + nl + nst + n] - y[nb_ + nl + n + 1]
+            out_shaft[k, 0, n] = u[nl + nst + n] - u[nl + n + 1]
+            out_shaft[k, 1, n] = v[nl + nst + n] - v[nl + n + 1]
 
 
 class FloorRK4:
@@ -196,43 +189,51 @@ class FloorRK4:
             return out
 
         m = st._mesh
-        self.coeffs = [lane_values(m[:, col], idx) for col in (kernel.KM, kernel.KRE, kernel.KIM, kernel.PRE, kernel.PIM)
-                       for idx in (self.sun_mesh, self.ring_mesh)]  # km_s, km_r, kc_s, kc_r, ..., ps_s, ps_r
-        self.zeta = (lane_values(m[:, kernel.ZETA], self.sun_mesh), lane_values(m[:, kernel.ZETA], self.ring_mesh))
+        self.coef = np.array([lane_values(m[:, col], idx) for col in (kernel.KM, kernel.KRE, kernel.KIM, kernel.PRE,
+                                                                      kernel.PIM)
+                              for idx in (self.sun_mesh, self.ring_mesh)])  # rows KM_S, KM_R, ..., PS_R
+        self.zeta = np.array([lane_values(m[:, kernel.ZETA], self.sun_mesh), lane_values(m[:, kernel.ZETA], self.ring_mesh)])
         self.minv = np.where(real, st._minv[np.where(real, self.order, 0)], 0.0)
         self.acc0 = np.where(real, st._acc0[np.where(real, self.order, 0)], 0.0)
-        self.shaft = np.ascontiguousarray(st._shaft[:, 0])
-        self.shaft_damping = np.ascontiguousarray(st._shaft[:, 1])
+        self.shaft = np.ascontiguousarray(st._shaft.T)  # rows: stiffness, damping
         self.om = st._omega.copy()
         self.b = float(st.backlash)
         self.dtau_sample = st.dtau_sample
         self.sub_steps = st.sub_steps
         self.num_meshes = st._num_meshes
         self.nc = st.train.num_coordinates
-        self.work = np.zeros((14, 2 * (nl + 2 * nst)))
+        self.work = np.zeros((8, nl + 2 * nst))
+        self.lane_work = np.zeros((4, 2, nl))
         self.reset(st)
 
     def reset(self, st: MeshStepper) -> None:
         st.reset()
         real = self.order >= 0
         pick = np.where(real, self.order, 0)
-        self.y = np.concatenate([np.where(real, st.u[pick], 0.0), np.where(real, st.v[pick], 0.0)])
+        self.u = np.where(real, st.u[pick], 0.0)
+        self.v = np.where(real, st.v[pick], 0.0)
         self.c = st._c.copy()
         self.s = st._s.copy()
 
     def advance(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-        nst = self.c.shape[0]
-        out_sun = np.empty((n_samples, 2, self.nl))
-        out_ring = np.empty((n_samples, 2, self.nl))
-        out_shaft = np.empty((n_samples, 2, max(nst - 1, 0)))
-        floor_advance(n_samples, self.sub_steps, self.dtau_sample, self.y, self.c, self.s, self.om, self.lane_stage,
-                      self.lane_first, self.lane_count, self.minv, self.acc0, *self.coeffs, *self.zeta, self.shaft,
-                      self.shaft_damping, self.b, out_sun, out_ring, out_shaft, self.work)
+        """x and xdot in the package's channel order."""
+        out_lanes, out_shaft = self.run(n_samples)
         x = np.empty((n_samples, 2, self.nc))
-        x[:, :, self.sun_mesh] = out_sun[:, :, self.real_lane]
-        x[:, :, self.ring_mesh] = out_ring[:, :, self.real_lane]
+        x[:, :, self.sun_mesh] = out_lanes[:, 0:2, self.real_lane]
+        x[:, :, self.ring_mesh] = out_lanes[:, 2:4, self.real_lane]
         x[:, :, self.num_meshes:] = out_shaft
         return x[:, 0], x[:, 1]
+
+    def run(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """The samples in lane order, as the kernel writes them (timed: the reordering above is numpy's
+        work, about 100 ns per step, which the package's own output does not need)."""
+        nst = self.c.shape[0]
+        out_lanes = np.empty((n_samples, 4, self.nl))
+        out_shaft = np.empty((n_samples, 2, max(nst - 1, 0)))
+        floor_advance(n_samples, self.sub_steps, self.dtau_sample, self.u, self.v, self.c, self.s, self.om,
+                      self.lane_stage, self.lane_first, self.lane_count, self.minv, self.acc0, self.coef, self.zeta,
+                      self.shaft, self.b, out_lanes, out_shaft, self.work, self.lane_work)
+        return out_lanes, out_shaft
 
 
 def main() -> None:
@@ -265,7 +266,7 @@ def main() -> None:
     runs = {
         "package, located (default)": (lambda: located.reset(), lambda: located.advance(n), located.sub_steps),
         "package, plain RK4": (lambda: plain.reset(), lambda: plain.advance(n), plain.sub_steps),
-        "floor: plain RK4, lanes": (lambda: floor.reset(plain), lambda: floor.advance(n), floor.sub_steps),
+        "floor: plain RK4, lanes": (lambda: floor.reset(plain), lambda: floor.run(n), floor.sub_steps),
     }
     walls = {name: [] for name in runs}
     for _ in range(args.repeats):
