@@ -4,18 +4,22 @@ Run: .venv/bin/python bench/bench_rk4_floor.py [--seconds 1.0] [--repeats 9]
 
 The real-time-factor target (15 at 51.2 kHz, error <= 1e-4) leaves a budget per RK4 step: at
 3 steps per sample (the default step, the largest that meets 1e-4) that is 1 / (15 * 51200 * 3)
-= 434 ns for everything. This script measures how much of that budget plain RK4 alone takes in
-numba, written as lean as this author could for the structure: planets of all stages as one
-array of lanes, each lane with its stage's sun and carrier broadcast, the excitation from the
-rotated stage phases, g(x) evaluated in the right-hand side (plain RK4, second order at the
-kinks), and the per-sample output of all mesh displacements and velocities. It does no contact
-handling, so its error at the default step is far above 1e-4; it is a lower bound on what a
-kernel at that step costs, not a solver.
+= 434 ns for everything. This script measures how much of that budget RK4 alone takes, in numba
+written lean for the structure: the planets of all stages as one array of lanes, each lane with
+its stage's sun and carrier, the excitation from the rotated stage phases in one pass, and the
+per-sample output of all mesh displacements and velocities. Two floors:
 
-Before timing, it must reproduce the package's own plain RK4 (contact_method: plain) on the
-paper train to round-off, over the samples before the first Poincare event (where the package
-cuts a step and this kernel does not); then it is timed alternately with the package's
-located kernel (the default) and plain kernel, best and median of --repeats rounds.
+- plain RK4, g(x) evaluated in the right-hand side without branches (second order at the kinks);
+- RK4 in frozen contact modes, as the located scheme steps between contact changes, with the
+  frozen-mode force table filled in the excitation pass. The modes stay those of the start, so
+  the motion is wrong after the first contact change, but the cost per step is right.
+
+Neither handles contact changes, so neither is a solver; each is a lower bound on what a kernel
+at the default step costs. Before timing, each must reproduce the package's own plain RK4 to
+round-off over the samples before the first Poincare event (where the package cuts a step and
+the floors do not): the plain floor on the paper train, the frozen one at backlash 0, where every
+mesh stays in contact and frozen modes are exact. Then they are timed alternately with the
+package's located kernel (the default) and plain kernel, best and median of --repeats rounds.
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ KM_S, KM_R, KC_S, KC_R, KS_S, KS_R, PC_S, PC_R, PS_S, PS_R = range(10)
 
 
 @_inline
-def _excite(c, s, lane_stage, om, coef, kap, e, ed):
+def _excite(c, s, lane_stage, om, coef, zeta, act, off, kap, e, ed, kk, cc):
     """kappa, ebar and debar/dtau of every lane's sun mesh (row 0) and ring mesh (row 1)."""
     for i in range(lane_stage.shape[0]):
         n = lane_stage[i]
@@ -61,8 +65,25 @@ def _excite(c, s, lane_stage, om, coef, kap, e, ed):
 
 
 @_inline
-def _rhs(u, v, a, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f):
-    """Accelerations a of u = [planet lanes (nl), suns (nst), carriers (nst)], velocities v."""
+def _excite_frozen(c, s, lane_stage, om, coef, zeta, act, off, kap, e, ed, kk, cc):
+    """_excite, and in the same pass the frozen-mode force table of the package's located scheme:
+    force = K (A u) + zeta (A v) - C with K = act kappa, C = K (ebar + off) + zeta debar."""
+    for i in range(lane_stage.shape[0]):
+        n = lane_stage[i]
+        cn, sn, wn = c[n], s[n], om[n]
+        for r in range(2):  # sun mesh, ring mesh
+            k = coef[KM_S + r, i] + coef[KC_S + r, i] * cn - coef[KS_S + r, i] * sn
+            ee = coef[PC_S + r, i] * sn + coef[PS_S + r, i] * cn
+            eed = wn * (coef[PC_S + r, i] * cn - coef[PS_S + r, i] * sn)
+            e[r, i] = ee
+            ed[r, i] = eed
+            kk[r, i] = act[r, i] * k
+            cc[r, i] = kk[r, i] * (ee + off[r, i]) + zeta[r, i] * eed
+
+
+@_inline
+def _rhs(u, v, a, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, kk, cc, f):
+    """Accelerations a of u = [planet lanes (nl), suns (nst), carriers (nst)], velocities v; g(x) evaluated."""
     for i in range(nl):
         n = lane_stage[i]
         us, uc = u[nl + n], u[nl + nst + n]
@@ -79,6 +100,29 @@ def _rhs(u, v, a, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta,
         a[i] = acc0[i] + minv[i] * (fs - fr)
         f[0, i] = fs
         f[1, i] = fs + fr
+    _stage_sums(u, v, a, nl, nst, lane_first, lane_count, minv, acc0, shaft, f)
+
+
+@_inline
+def _rhs_frozen(u, v, a, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, kk, cc,
+                f):
+    """_rhs with every mesh in a frozen contact mode (no g(x), no branch), as the located scheme steps."""
+    for i in range(nl):
+        n = lane_stage[i]
+        us, uc = u[nl + n], u[nl + nst + n]
+        vs, vc = v[nl + n], v[nl + nst + n]
+        up, vp = u[i], v[i]
+        fs = kk[0, i] * (us - up - uc) + zeta[0, i] * (vs - vp - vc) - cc[0, i]
+        fr = kk[1, i] * (up - uc) + zeta[1, i] * (vp - vc) - cc[1, i]
+        a[i] = acc0[i] + minv[i] * (fs - fr)
+        f[0, i] = fs
+        f[1, i] = fs + fr
+    _stage_sums(u, v, a, nl, nst, lane_first, lane_count, minv, acc0, shaft, f)
+
+
+@_inline
+def _stage_sums(u, v, a, nl, nst, lane_first, lane_count, minv, acc0, shaft, f):
+    """Suns' and carriers' accelerations from the lanes' mesh forces f, and the shafts'."""
     for n in range(nst):
         ss = 0.0
         sc = 0.0
@@ -93,74 +137,86 @@ def _rhs(u, v, a, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta,
         a[nl + n + 1] += minv[nl + n + 1] * fsh
 
 
-@_fast
-def floor_advance(n_samples, sub_steps, dtau_sample, u, v, c, s, om, lane_stage, lane_first, lane_count, minv, acc0,
-                  coef, zeta, shaft, b, out_lanes, out_shaft, work, lane_work):
-    """Plain RK4, sub_steps per sample. Per sample: out_lanes[k] = (x, xdot) of the sun meshes, then of the
-    ring meshes, by lane; out_shaft[k] = (x, xdot) of the shafts."""
-    nl = lane_stage.shape[0]
-    nst = c.shape[0]
-    nb_ = u.shape[0]
-    h = dtau_sample / sub_steps
-    hh, h6 = 0.5 * h, h / 6.0
-    a0, a1, a2, a3, tu, v1, v2, v3 = work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7]
-    kap, e, ed, f = lane_work[0], lane_work[1], lane_work[2], lane_work[3]
-    rc = np.empty(nst)
-    rs = np.empty(nst)
-    cm = np.empty(nst)
-    sm = np.empty(nst)
-    ce = np.empty(nst)
-    se = np.empty(nst)
-    for n in range(nst):
-        rc[n] = math.cos(0.5 * om[n] * h)
-        rs[n] = math.sin(0.5 * om[n] * h)
-    for k in range(n_samples):
-        for _ in range(sub_steps):
-            for n in range(nst):
-                cm[n] = c[n] * rc[n] - s[n] * rs[n]
-                sm[n] = s[n] * rc[n] + c[n] * rs[n]
-                ce[n] = cm[n] * rc[n] - sm[n] * rs[n]
-                se[n] = sm[n] * rc[n] + cm[n] * rs[n]
-            _excite(c, s, lane_stage, om, coef, kap, e, ed)
-            _rhs(u, v, a0, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f)
-            for j in range(nb_):
-                tu[j] = u[j] + hh * v[j]
-                v1[j] = v[j] + hh * a0[j]
-            _excite(cm, sm, lane_stage, om, coef, kap, e, ed)
-            _rhs(tu, v1, a1, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f)
-            for j in range(nb_):
-                tu[j] = u[j] + hh * v1[j]
-                v2[j] = v[j] + hh * a1[j]
-            _rhs(tu, v2, a2, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f)
-            for j in range(nb_):
-                tu[j] = u[j] + h * v2[j]
-                v3[j] = v[j] + h * a2[j]
-            _excite(ce, se, lane_stage, om, coef, kap, e, ed)
-            _rhs(tu, v3, a3, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed, f)
-            for j in range(nb_):
-                u[j] += h6 * (v[j] + 2.0 * v1[j] + 2.0 * v2[j] + v3[j])
-                v[j] += h6 * (a0[j] + 2.0 * a1[j] + 2.0 * a2[j] + a3[j])
-            for n in range(nst):
-                c[n] = ce[n]
-                s[n] = se[n]
-        # the sample; e, ed hold the excitation at the end of the last step
-        for i in range(nl):
-            n = lane_stage[i]
-            us, uc = u[nl + n], u[nl + nst + n]
-            vs, vc = v[nl + n], v[nl + nst + n]
-            out_lanes[k, 0, i] = us - u[i] - uc - e[0, i]
-            out_lanes[k, 1, i] = vs - v[i] - vc - ed[0, i]
-            out_lanes[k, 2, i] = u[i] - uc - e[1, i]
-            out_lanes[k, 3, i] = v[i] - vc - ed[1, i]
-        for n in range(nst - 1):
-            out_shaft[k, 0, n] = u[nl + nst + n] - u[nl + n + 1]
-            out_shaft[k, 1, n] = v[nl + nst + n] - v[nl + n + 1]
+def _make_floor_advance(excite, rhs):
+    """The RK4 loop around one excitation pass and right-hand side (both inlined)."""
+    @_fast
+    def floor_advance(n_samples, sub_steps, dtau_sample, u, v, c, s, om, lane_stage, lane_first, lane_count, minv,
+                      acc0, coef, zeta, act, off, shaft, b, out_lanes, out_shaft, work, lane_work):
+        """RK4, sub_steps per sample. Per sample: out_lanes[k] = (x, xdot) of the sun meshes, then of the ring
+        meshes, by lane; out_shaft[k] = (x, xdot) of the shafts."""
+        nl = lane_stage.shape[0]
+        nst = c.shape[0]
+        nb_ = u.shape[0]
+        h = dtau_sample / sub_steps
+        hh, h6 = 0.5 * h, h / 6.0
+        a0, a1, a2, a3, tu, v1, v2, v3 = work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7]
+        kap, e, ed, f, kk, cc = lane_work[0], lane_work[1], lane_work[2], lane_work[3], lane_work[4], lane_work[5]
+        rc = np.empty(nst)
+        rs = np.empty(nst)
+        cm = np.empty(nst)
+        sm = np.empty(nst)
+        ce = np.empty(nst)
+        se = np.empty(nst)
+        for n in range(nst):
+            rc[n] = math.cos(0.5 * om[n] * h)
+            rs[n] = math.sin(0.5 * om[n] * h)
+        for k in range(n_samples):
+            for _ in range(sub_steps):
+                for n in range(nst):
+                    cm[n] = c[n] * rc[n] - s[n] * rs[n]
+                    sm[n] = s[n] * rc[n] + c[n] * rs[n]
+                    ce[n] = cm[n] * rc[n] - sm[n] * rs[n]
+                    se[n] = sm[n] * rc[n] + cm[n] * rs[n]
+                excite(c, s, lane_stage, om, coef, zeta, act, off, kap, e, ed, kk, cc)
+                rhs(u, v, a0, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed,
+                    kk, cc, f)
+                for j in range(nb_):
+                    tu[j] = u[j] + hh * v[j]
+                    v1[j] = v[j] + hh * a0[j]
+                excite(cm, sm, lane_stage, om, coef, zeta, act, off, kap, e, ed, kk, cc)
+                rhs(tu, v1, a1, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed,
+                    kk, cc, f)
+                for j in range(nb_):
+                    tu[j] = u[j] + hh * v1[j]
+                    v2[j] = v[j] + hh * a1[j]
+                rhs(tu, v2, a2, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed,
+                    kk, cc, f)
+                for j in range(nb_):
+                    tu[j] = u[j] + h * v2[j]
+                    v3[j] = v[j] + h * a2[j]
+                excite(ce, se, lane_stage, om, coef, zeta, act, off, kap, e, ed, kk, cc)
+                rhs(tu, v3, a3, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed,
+                    kk, cc, f)
+                for j in range(nb_):
+                    u[j] += h6 * (v[j] + 2.0 * v1[j] + 2.0 * v2[j] + v3[j])
+                    v[j] += h6 * (a0[j] + 2.0 * a1[j] + 2.0 * a2[j] + a3[j])
+                for n in range(nst):
+                    c[n] = ce[n]
+                    s[n] = se[n]
+            # the sample; e, ed hold the excitation at the end of the last step
+            for i in range(nl):
+                n = lane_stage[i]
+                us, uc = u[nl + n], u[nl + nst + n]
+                vs, vc = v[nl + n], v[nl + nst + n]
+                out_lanes[k, 0, i] = us - u[i] - uc - e[0, i]
+                out_lanes[k, 1, i] = vs - v[i] - vc - ed[0, i]
+                out_lanes[k, 2, i] = u[i] - uc - e[1, i]
+                out_lanes[k, 3, i] = v[i] - vc - ed[1, i]
+            for n in range(nst - 1):
+                out_shaft[k, 0, n] = u[nl + nst + n] - u[nl + n + 1]
+                out_shaft[k, 1, n] = v[nl + nst + n] - v[nl + n + 1]
+
+    return floor_advance
+
+
+floor_advance_plain = _make_floor_advance(_excite, _rhs)
+floor_advance_frozen = _make_floor_advance(_excite_frozen, _rhs_frozen)
 
 
 class FloorRK4:
     """The stepper's train and initial state, rearranged into lanes for floor_advance."""
 
-    def __init__(self, st: MeshStepper, lane_multiple: int = 1):
+    def __init__(self, st: MeshStepper, frozen: bool = False, lane_multiple: int = 1):
         planets = st._planets
         nst = planets.shape[0]
         # each stage's lanes may be padded to a multiple of lane_multiple; a padding lane has no stiffness,
@@ -192,7 +248,7 @@ class FloorRK4:
         self.coef = np.array([lane_values(m[:, col], idx) for col in (kernel.KM, kernel.KRE, kernel.KIM, kernel.PRE,
                                                                       kernel.PIM)
                               for idx in (self.sun_mesh, self.ring_mesh)])  # rows KM_S, KM_R, ..., PS_R
-        self.zeta = np.array([lane_values(m[:, kernel.ZETA], self.sun_mesh), lane_values(m[:, kernel.ZETA], self.ring_mesh)])
+        self.zeta = np.array([lane_values(m[:, kernel.ZETA], idx) for idx in (self.sun_mesh, self.ring_mesh)])
         self.minv = np.where(real, st._minv[np.where(real, self.order, 0)], 0.0)
         self.acc0 = np.where(real, st._acc0[np.where(real, self.order, 0)], 0.0)
         self.shaft = np.ascontiguousarray(st._shaft.T)  # rows: stiffness, damping
@@ -203,7 +259,12 @@ class FloorRK4:
         self.num_meshes = st._num_meshes
         self.nc = st.train.num_coordinates
         self.work = np.zeros((8, nl + 2 * nst))
-        self.lane_work = np.zeros((4, 2, nl))
+        self.lane_work = np.zeros((6, 2, nl))
+        # frozen: the meshes keep the contact modes of the stepper's state at reset (act 1 in contact, off the
+        # flank's bound), so the motion is wrong once a mesh would change contact, but every step costs what
+        # a located step's RK4 costs
+        self.frozen = frozen
+        self._lane_values = lane_values
         self.reset(st)
 
     def reset(self, st: MeshStepper) -> None:
@@ -214,6 +275,9 @@ class FloorRK4:
         self.v = np.where(real, st.v[pick], 0.0)
         self.c = st._c.copy()
         self.s = st._s.copy()
+        lv = self._lane_values
+        self.act = np.array([lv(st._act, self.sun_mesh), lv(st._act, self.ring_mesh)])
+        self.off = np.array([lv(st._off, self.sun_mesh), lv(st._off, self.ring_mesh)])
 
     def advance(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
         """x and xdot in the package's channel order."""
@@ -230,9 +294,10 @@ class FloorRK4:
         nst = self.c.shape[0]
         out_lanes = np.empty((n_samples, 4, self.nl))
         out_shaft = np.empty((n_samples, 2, max(nst - 1, 0)))
-        floor_advance(n_samples, self.sub_steps, self.dtau_sample, self.u, self.v, self.c, self.s, self.om,
-                      self.lane_stage, self.lane_first, self.lane_count, self.minv, self.acc0, self.coef, self.zeta,
-                      self.shaft, self.b, out_lanes, out_shaft, self.work, self.lane_work)
+        kernel_fn = floor_advance_frozen if self.frozen else floor_advance_plain
+        kernel_fn(n_samples, self.sub_steps, self.dtau_sample, self.u, self.v, self.c, self.s, self.om,
+                  self.lane_stage, self.lane_first, self.lane_count, self.minv, self.acc0, self.coef, self.zeta,
+                  self.act, self.off, self.shaft, self.b, out_lanes, out_shaft, self.work, self.lane_work)
         return out_lanes, out_shaft
 
 
@@ -246,20 +311,25 @@ def main() -> None:
     plain = MeshStepper(load_parameters([PAPER], ["contact_method=plain"]), SAMPLE_RATE)
     located = MeshStepper(load_parameters([PAPER]), SAMPLE_RATE)
     floor = FloorRK4(plain)
+    frozen = FloorRK4(plain, frozen=True)
 
-    # the same computation as the package's plain RK4, to round-off, up to the first Poincare event (the
-    # package cuts a step there; the floor kernel does not look for events)
-    n_check = int(2.0 * math.pi / plain._omega[0] / plain.dtau_sample)
-    plain.reset()
-    ref = plain.advance(n_check)
-    floor.reset(plain)
-    x, xd = floor.advance(n_check)
-    dx = max(float(np.max(np.abs(x - ref.x))), float(np.max(np.abs(xd - ref.xdot))))
-    scale = float(np.max(np.abs(ref.x)))
-    print(f"floor RK4 against the package's plain RK4 over the {n_check} samples ({n_check * plain.sub_steps} steps)"
-          f" before the first Poincare event: max difference {dx:.2e} (max |x| {scale:.2f})")
-    if not dx <= 1e-9:
-        raise SystemExit("the floor kernel does not reproduce the package's plain RK4: not timing it")
+    # Each floor must be the package's computation. The plain one: the package's plain RK4, to round-off, up
+    # to the first Poincare event (the package cuts a step there; the floors do not look for events). The
+    # frozen one: the same at backlash 0, where every mesh is in contact for good and g(x) = x, so frozen
+    # modes are exact.
+    plain0 = MeshStepper(load_parameters([PAPER], ["contact_method=plain", "backlash=0"]), SAMPLE_RATE)
+    for name, fl, st in (("plain", floor, plain), ("frozen modes, backlash 0", FloorRK4(plain0, frozen=True), plain0)):
+        n_check = int(2.0 * math.pi / st._omega[0] / st.dtau_sample)
+        st.reset()
+        ref = st.advance(n_check)
+        fl.reset(st)
+        x, xd = fl.advance(n_check)
+        dx = max(float(np.max(np.abs(x - ref.x))), float(np.max(np.abs(xd - ref.xdot))))
+        print(f"floor RK4 ({name}) against the package's plain RK4 over the {n_check} samples"
+              f" ({n_check * st.sub_steps} steps) before the first Poincare event: max difference {dx:.2e}"
+              f" (max |x| {float(np.max(np.abs(ref.x))):.2f})")
+        if not dx <= 1e-9:
+            raise SystemExit(f"the floor kernel ({name}) does not reproduce the package's plain RK4: not timing it")
 
     n = int(round(args.seconds * SAMPLE_RATE))
     located.advance(2)
@@ -267,6 +337,8 @@ def main() -> None:
         "package, located (default)": (lambda: located.reset(), lambda: located.advance(n), located.sub_steps),
         "package, plain RK4": (lambda: plain.reset(), lambda: plain.advance(n), plain.sub_steps),
         "floor: plain RK4, lanes": (lambda: floor.reset(plain), lambda: floor.run(n), floor.sub_steps),
+        "floor: RK4 in frozen contact modes, lanes": (lambda: frozen.reset(plain), lambda: frozen.run(n),
+                                                      frozen.sub_steps),
     }
     walls = {name: [] for name in runs}
     for _ in range(args.repeats):
