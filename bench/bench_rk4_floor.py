@@ -331,7 +331,7 @@ def main() -> None:
         if not dx <= 1e-9:
             raise SystemExit(f"the floor kernel ({name}) does not reproduce the package's plain RK4: not timing it")
 
-    n = int(round(args.seconds * SAMPLE_RATE))
+    n = round(args.seconds * SAMPLE_RATE)
     located.advance(2)
     runs = {
         "package, located (default)": (lambda: located.reset(), lambda: located.advance(n), located.sub_steps),

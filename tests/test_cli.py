@@ -22,7 +22,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 CHANNELS = (
-    "x_s1p1 x_s1p2 x_s1p3 x_r1p1 x_r1p2 x_r1p3 x_s2p1 x_s2p2 x_s2p3 x_s2p4 x_r2p1 x_r2p2 x_r2p3 x_r2p4 x_c1s2".split()
+    ["x_s1p1", "x_s1p2", "x_s1p3", "x_r1p1", "x_r1p2", "x_r1p3", "x_s2p1", "x_s2p2", "x_s2p3", "x_s2p4", "x_r2p1", "x_r2p2", "x_r2p3", "x_r2p4", "x_c1s2"]
 )
 
 # ---- MODEL.md sections 5-6, by hand ----------------------------------------
@@ -45,6 +45,7 @@ def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
         capture_output=True,
         text=True,
         timeout=timeout,
+        check=False,
     )
 
 

@@ -89,8 +89,8 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, str, str, float | None, float | None,
     "classify_rate": (1.0, "float", "Hz", "motion verdicts per second of wall clock", 0.1, 20.0, True),
     **RECORD_PARAMETERS,
     # recorder_node records by default, in its own process; here recording is the one-process option
-    "record": (False, "bool", "", "record the package's topics, the inputs and /diagnostics to MCAP in this "
-               "process (recorder_node does it in its own)", None, None, True),
+    "record": (False, "bool", "", ("record the package's topics, the inputs and /diagnostics to MCAP in this "
+                                   "process (recorder_node does it in its own)"), None, None, True),
 }
 
 

@@ -83,7 +83,7 @@ class DirectExecutor(SingleThreadedExecutor):
             with self._tasks_lock:
                 self._tasks = [t for t in self._tasks if not t[0].done()]
                 pending = bool(self._tasks)
-        if (pending or others or any(n._clients for n in nodes)  # noqa: SLF001 - rclpy's own list
+        if (pending or others or any(n._clients for n in nodes)  # rclpy's own list
                 or any(inspect.iscoroutinefunction(e.callback) for e in (*subs, *timers, *guards, *services))):
             super().spin_once(timeout_sec)  # see the module: rclpy's path, for this pass
             return
@@ -93,8 +93,8 @@ class DirectExecutor(SingleThreadedExecutor):
             self._cb_iter.close()
             self._cb_iter = None
             for g in guards:
-                if g._executor_triggered:  # noqa: SLF001 - rclpy's own flag
-                    g._executor_triggered = False  # noqa: SLF001
+                if g._executor_triggered:  # rclpy's own flag
+                    g._executor_triggered = False
                     g.trigger()
         counts = (len(subs), len(guards) + 2, len(timers), 0, len(services), events)
         if counts != self._wait_counts:
@@ -157,15 +157,15 @@ class DirectExecutor(SingleThreadedExecutor):
             try:
                 if w.is_ready(ws):
                     data = w.take_data()
-                    for future in w._futures:  # noqa: SLF001 - as rclpy's own executor does
-                        future._set_executor(self)  # noqa: SLF001
+                    for future in w._futures:  # as rclpy's own executor does
+                        future._set_executor(self)
                     _run_to_end(w.execute(data))
             except InvalidHandle:
                 pass
 
     def _take(self, sub: Subscription) -> None:
         """Up to max_per_subscription queued messages of one subscription, each to its callback."""
-        message_only = sub._callback_type is Subscription.CallbackType.MessageOnly  # noqa: SLF001
+        message_only = sub._callback_type is Subscription.CallbackType.MessageOnly
         for _ in range(self._max_take):
             taken = sub.handle.take_message(sub.msg_type, sub.raw)
             if taken is None:

@@ -157,7 +157,7 @@ class RecorderNode(McapRecording, Node):
                 self._restarts += 1  # the source started again (time went back)
             elif step > 1.5:
                 self._gaps += 1
-                self._missing += int(round(step)) - 1
+                self._missing += round(step) - 1
         self._t_last = float(t[-1])
 
     def _input_gaps(self) -> tuple[int, int]:

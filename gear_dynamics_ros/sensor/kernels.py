@@ -117,7 +117,7 @@ def _physical_rows(t, x, xdot, phase, cos_phase, sin_phase, turns, stage, k_mean
         unwrapped[i] = a
         rev = math.floor(a / two_pi)
         t0, a0 = (last_t, last_angle) if i == 0 else (t[i - 1], unwrapped[i - 1])
-        if t0 == t0 and rev > rev_prev:  # t0 nan: no sample before
+        if t0 == t0 and rev > rev_prev:  # noqa: PLR0124 - t0 nan: no sample before
             pulses[n_pulses] = t0 + (rev * two_pi - a0) / (a - a0) * (t[i] - t0)
             n_pulses += 1
         rev_prev = rev

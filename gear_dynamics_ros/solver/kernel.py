@@ -694,7 +694,7 @@ def advance(n_samples, sub_steps, dtau_sample, sample_index, st, u, v, phase, c,
                                 l = cand[i]
                                 sig = _refine_sigma(x1[l], xd1[l], xdd1[l], mode[l], cand_mode[i], b, cand_sig[i],
                                                     window)
-                                if sig == sig:
+                                if sig == sig:  # noqa: PLR0124 - nan: not a clean crossing
                                     cand[kept] = l
                                     cand_mode[kept] = cand_mode[i]
                                     cand_sig[kept] = sig

@@ -37,7 +37,7 @@ def test_continuation_carries_the_state():
     """Two calls of one segment equal one call over both values."""
     p = params()
     both, _ = run_segment(p, FAST, [0.08, 0.09])
-    first, state = run_segment(p, FAST, [0.08])
+    _, state = run_segment(p, FAST, [0.08])
     second, _ = run_segment(p, FAST, [0.09], state)
     assert np.array_equal(both[1].poincare, second[0].poincare)
 
@@ -60,7 +60,7 @@ def test_structural_parameters_are_refused():
 def test_split_keeps_order_and_covers_everything():
     vals = list(range(11))
     parts = split(vals, 3)
-    assert sum(parts, []) == vals and len(parts) == 3
+    assert [v for part in parts for v in part] == vals and len(parts) == 3
 
 
 @pytest.mark.slow
@@ -100,7 +100,7 @@ def test_lyapunov_sections_come_from_the_reference_trajectory():
 
 def run_cli(*args, cwd=ROOT):
     return subprocess.run([sys.executable, "-m", "gear_dynamics_ros.cli", *args], cwd=cwd, capture_output=True,
-                          text=True, env=dict(os.environ), timeout=300)
+                          text=True, env=dict(os.environ), timeout=300, check=False)
 
 
 def test_cli_bifurcate_writes_the_documented_arrays(tmp_path):

@@ -21,7 +21,8 @@ def test_live_records_a_gapless_run_and_summarises_it(ros_env, tmp_path):
         # input_speed written as a whole number: sim_node declares it a double, so live must pass 3000.0
         [sys.executable, "-m", "gear_dynamics_ros.cli", "live", "--seconds", "2", "--record-dir", str(record), "--json",
          "--set", "input_speed=3000"],
-        env=ros_env["env"], cwd=ROOT, capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL)
+        env=ros_env["env"], cwd=ROOT, capture_output=True, text=True, timeout=180, stdin=subprocess.DEVNULL,
+        check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Traceback" not in proc.stderr
     summary = json.loads(proc.stdout[proc.stdout.index("{"):])

@@ -3,7 +3,6 @@ the runtime switch. (Over DDS, from other processes: test_end_to_end.py.)"""
 
 from __future__ import annotations
 
-
 import pytest
 
 from .conftest import feed, wait_for_writer

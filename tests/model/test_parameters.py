@@ -6,6 +6,7 @@ Table 1, never values produced by the code under test.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -110,7 +111,7 @@ def test_physical_preset_differs_only_in_frequency_ratio_mode(paper):
 
 
 def test_values_are_immutable(paper):
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         paper.xi = 0.2  # type: ignore[misc]
     assert isinstance(paper.planets, tuple)
 
@@ -363,7 +364,7 @@ def test_exponent_numbers_without_dot_are_floats():
 
 
 def test_integers_stay_integers():
-    key, value = parse_assignment("planets=[3, 4]")
+    _, value = parse_assignment("planets=[3, 4]")
     assert value == [3, 4] and all(type(v) is int for v in value)
     assert type(parse_assignment("transient_periods=10")[1]) is int
 

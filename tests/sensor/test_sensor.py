@@ -34,7 +34,7 @@ def line_db(a, order, fc):
     df = FS / len(a)
 
     def p(n):
-        k = int(round(n * fc / df))
+        k = round(n * fc / df)
         return spec[k - 1: k + 2].max()
 
     ref = max(p(n) for n in range(58, 71))
@@ -73,7 +73,7 @@ def test_planet_pass_sidebands_follow_the_phasing_rule(phasing, present, absent)
 
 
 def test_tachometer_pulses_once_per_input_revolution():
-    st, block, out, _ = run(seconds=0.2)
+    st, _, out, _ = run(seconds=0.2)
     speed = st.input_speed  # rad/s
     gaps = np.diff(out.pulses)
     assert len(out.pulses) == pytest.approx(0.2 * speed / (2 * math.pi), abs=1)
@@ -82,7 +82,7 @@ def test_tachometer_pulses_once_per_input_revolution():
 
 
 def test_batches_join_seamlessly():
-    st1, _, whole, _ = run(seconds=0.1)
+    _, _, whole, _ = run(seconds=0.1)
     st = MeshStepper(load_parameters([PAPER], ["xi=0.12"]))
     st.advance_periods(800)
     chain = SensorChain(st, AccelerometerSpec(snr_db=math.inf))
@@ -138,7 +138,7 @@ def test_noisy_chain_equals_the_plain_formulation_for_every_stage_and_batch():
 
 def test_accelerometers_share_their_state_with_the_chain():
     """A sensor used on its own between two batches of the chain moves the chain's filter state too."""
-    st, block, _, chain = run(seconds=0.01)
+    _, _, _, chain = run(seconds=0.01)
     before = chain._zi_res.copy()
     a = chain.accelerometers[0]
     a.process(np.ones((10, 3)), np.zeros(10))
@@ -186,7 +186,7 @@ def test_compiled_chain_equals_the_numpy_and_scipy_formulation():
 
 
 def test_indicator_window_keeps_the_latest_samples_in_order():
-    st, _, _, chain = run(seconds=0.01)
+    _, _, _, chain = run(seconds=0.01)
     size = len(chain._window)
     chain._window_filled = 0
     pieces = [np.arange(n, dtype=float) + 1000.0 * i for i, n in enumerate((100, size - 50, 300, 2 * size + 7))]
