@@ -11,6 +11,7 @@ newest MCAP file is read back and summarised.
 from __future__ import annotations
 
 import json
+import math
 import os
 import random
 import signal
@@ -79,6 +80,36 @@ def summarise_recording(path: Path) -> dict:
         table = np.frombuffer(peaks.data, dtype=np.float64).reshape(rows, cols)
         summary["spectrum_peak_hz"] = float(table[np.argmax(table[:, 1]), 0])
     return summary
+
+
+def _shown(value: Any, spec: str = "") -> str:
+    """A summary value; n/a where there is none (a short run's verdict may lack the 0-1 test)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    return format(value, spec)
+
+
+def format_summary(summary: dict) -> list[str]:
+    """The text lines of live's summary (the --json form is the dict itself)."""
+    lines = []
+    for rec in summary["recordings"]:
+        lines.append(f"  recording   {rec['file']} ({rec['size_mb']:.1f} MB)")
+        lines.append("  messages    " + ", ".join(f"{k.lstrip('/')} {v}" for k, v in sorted(rec["messages"].items())))
+        lines.append(f"  stream      {rec['samples']} samples = {_shown(rec['simulated_span_s'])} s simulated, "
+                     f"{rec['sample_gaps']} gaps")
+        m = rec.get("motion") or {}
+        if m and m.get("zero_one_k") is None and (m.get("window") or 0) < (m.get("window_needed") or 0):
+            lines.append(f"  motion      {_shown(m.get('label'))}: {_shown(m.get('window'))} of the "
+                         f"{_shown(m.get('window_needed'))} Poincare events of {_shown(m.get('channel'))} that a "
+                         "verdict needs (a longer --seconds gives one)")
+        elif m:
+            lines.append(f"  motion      {_shown(m.get('label'))} (last {_shown(m.get('window'))} Poincare events of "
+                         f"{_shown(m.get('channel'))}, 0-1 K {_shown(m.get('zero_one_k'), '.2f')}, "
+                         f"{_shown(m.get('distinct_points'))} distinct points)")
+        if "spectrum_peak_hz" in rec:
+            lines.append(f"  spectrum    dominant line {rec['spectrum_peak_hz']:.1f} Hz")
+    lines.append("  exit codes  " + ", ".join(f"{k} {v}" for k, v in summary["exit_codes"].items()))
+    return lines
 
 
 def _ros_literal(value: Any) -> str:
@@ -188,16 +219,5 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
     if as_json:
         print(json.dumps(summary, indent=2))
     else:
-        for rec in summary["recordings"]:
-            print(f"  recording   {rec['file']} ({rec['size_mb']:.1f} MB)")
-            print("  messages    " + ", ".join(f"{k.lstrip('/')} {v}" for k, v in sorted(rec["messages"].items())))
-            print(f"  stream      {rec['samples']} samples = {rec['simulated_span_s']} s simulated, "
-                  f"{rec['sample_gaps']} gaps")
-            m = rec.get("motion") or {}
-            if m:
-                print(f"  motion      {m.get('label')} (last {m.get('window')} Poincare events of {m.get('channel')}, "
-                      f"0-1 K {m.get('zero_one_k', float('nan')):.2f}, {m.get('distinct_points')} distinct points)")
-            if "spectrum_peak_hz" in rec:
-                print(f"  spectrum    dominant line {rec['spectrum_peak_hz']:.1f} Hz")
-        print("  exit codes  " + ", ".join(f"{k} {v}" for k, v in codes.items()))
+        print("\n".join(format_summary(summary)))
     return 0 if all(c == 0 for c in codes.values()) else 1
