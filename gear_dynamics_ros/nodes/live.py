@@ -200,7 +200,9 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
                 deadline = started + seconds
             time.sleep(0.1)
         if started is None:
-            raise RuntimeError(f"no stream reached the recording within {START_UP_LIMIT_S:g} s; see {logs}")
+            silent = [n for n in procs if not (logs / f"{n}.log").stat().st_size]
+            hint = f" ({', '.join(silent)} logged nothing: still starting)" if silent else ""
+            raise RuntimeError(f"no stream reached the recording within {START_UP_LIMIT_S:g} s{hint}; see {logs}")
     finally:
         for name in ("sim_node", "analysis_node", "recorder_node"):  # the source first, the recorder last
             p = procs[name]
