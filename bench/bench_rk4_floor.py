@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import time
 from pathlib import Path
 
@@ -160,6 +159,9 @@ def _make_floor_advance(excite, rhs):
         for n in range(nst):
             rc[n] = math.cos(0.5 * om[n] * h)
             rs[n] = math.sin(0.5 * om[n] * h)
+        # the start's excitation once; after that, each step's end pass leaves the next start's (as the package
+        # reuses it)
+        excite(c, s, lane_stage, om, coef, zeta, act, off, kap, e, ed, kk, cc)
         for k in range(n_samples):
             for _ in range(sub_steps):
                 for n in range(nst):
@@ -167,7 +169,6 @@ def _make_floor_advance(excite, rhs):
                     sm[n] = s[n] * rc[n] + c[n] * rs[n]
                     ce[n] = cm[n] * rc[n] - sm[n] * rs[n]
                     se[n] = sm[n] * rc[n] + cm[n] * rs[n]
-                excite(c, s, lane_stage, om, coef, zeta, act, off, kap, e, ed, kk, cc)
                 rhs(u, v, a0, nl, nst, lane_stage, lane_first, lane_count, minv, acc0, zeta, shaft, b, kap, e, ed,
                     kk, cc, f)
                 for j in range(nb_):
@@ -221,7 +222,7 @@ class FloorRK4:
         nst = planets.shape[0]
         # each stage's lanes may be padded to a multiple of lane_multiple; a padding lane has no stiffness,
         # damping, excitation or mass, so it stays at rest and nothing reads it. Padding to 4 (AVX2's width)
-        # was not faster here: 489 against 424-438 ns per step in runs minutes apart
+        # was not faster when tried
         lanes = -(-planets // lane_multiple) * lane_multiple
         self.nl = nl = int(lanes.sum())
         self.lane_stage = np.repeat(np.arange(nst), lanes).astype(np.int64)
@@ -301,19 +302,65 @@ class FloorRK4:
         return out_lanes, out_shaft
 
 
+def check_right_hand_sides(st: MeshStepper, seed: int = 1) -> float:
+    """Largest difference between the floors' and the package kernel's accelerations (rhs with g(x), and
+    fill_frozen + rhs_frozen) at random states, stage phases and contact modes (-1, 0, +1 mixed), with
+    shaft damping made nonzero so that every term counts."""
+    rng = np.random.default_rng(seed)
+    shaft = st._shaft.copy()
+    shaft[:, 1] = 0.3
+    nm = st._num_meshes
+    worst = 0.0
+    for _ in range(20):
+        fl = FloorRK4(st)
+        fl.shaft = np.ascontiguousarray(shaft.T)
+        u, v = rng.normal(0.0, 2.0, st.u.shape), rng.normal(0.0, 2.0, st.v.shape)
+        phase = rng.uniform(0.0, 2.0 * math.pi, st.phase.shape)
+        c, s = np.cos(phase), np.sin(phase)
+        mode = rng.integers(-1, 2, nm)
+        act, off = (mode != 0).astype(float), mode * fl.b
+        ex, pre = np.zeros_like(st._work["ex"]), np.zeros_like(st._work["pre"])
+        kernel.excitation(c, s, st._omega, st._mesh_stage, st._mesh, ex, kernel.START, True)
+        kernel.fill_frozen(ex, kernel.START, act, off, st._mesh, pre)
+        ref = np.zeros((2, u.shape[0]))
+        args = (st._minv, st._acc0, st._body_offset, st._planets, st._mesh_offset, shaft, ref)
+        kernel.rhs(u, v, ex, kernel.START, st._mesh, fl.b, *args, 0)
+        kernel.rhs_frozen(u, v, pre, kernel.START, *args, 1)
+
+        real = fl.order >= 0
+        lane_u = np.where(real, u[np.where(real, fl.order, 0)], 0.0)
+        lane_v = np.where(real, v[np.where(real, fl.order, 0)], 0.0)
+        fl.act = np.array([fl._lane_values(act, fl.sun_mesh), fl._lane_values(act, fl.ring_mesh)])
+        fl.off = np.array([fl._lane_values(off, fl.sun_mesh), fl._lane_values(off, fl.ring_mesh)])
+        for row, (excite, rhs) in enumerate(((_excite, _rhs), (_excite_frozen, _rhs_frozen))):
+            kap, e, ed, f, kk, cc = (np.zeros((2, fl.nl)) for _ in range(6))
+            acc = np.zeros(lane_u.shape[0])
+            excite(c, s, fl.lane_stage, fl.om, fl.coef, fl.zeta, fl.act, fl.off, kap, e, ed, kk, cc)
+            rhs(lane_u, lane_v, acc, fl.nl, c.shape[0], fl.lane_stage, fl.lane_first, fl.lane_count, fl.minv, fl.acc0,
+                fl.zeta, fl.shaft, fl.b, kap, e, ed, kk, cc, f)
+            worst = max(worst, float(np.max(np.abs(acc[real] - ref[row][fl.order[real]]))))
+    return worst
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=1.0, help="simulated span of each timed run, s")
     parser.add_argument("--repeats", type=int, default=9, help="rounds (best and median shown)")
     args = parser.parse_args()
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
     plain = MeshStepper(load_parameters([PAPER], ["contact_method=plain"]), SAMPLE_RATE)
     located = MeshStepper(load_parameters([PAPER]), SAMPLE_RATE)
     floor = FloorRK4(plain)
     frozen = FloorRK4(plain, frozen=True)
 
-    # Each floor must be the package's computation. The plain one: the package's plain RK4, to round-off, up
+    # Each floor must be the package's computation. First their right-hand sides against the kernel's own, at
+    # random states and mixed contact modes:
+    d_rhs = check_right_hand_sides(plain)
+    print(f"floor right-hand sides (g(x), frozen modes) against kernel.rhs and kernel.rhs_frozen at 20 random states"
+          f" with mixed contact modes and shaft damping: max difference {d_rhs:.2e}")
+    if not d_rhs <= 1e-12:
+        raise SystemExit("the floors' right-hand sides differ from the kernel's: not timing them")
+    # Then whole runs. The plain one: the package's plain RK4, to round-off, up
     # to the first Poincare event (the package cuts a step there; the floors do not look for events). The
     # frozen one: the same at backlash 0, where every mesh is in contact for good and g(x) = x, so frozen
     # modes are exact.

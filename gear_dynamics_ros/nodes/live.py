@@ -98,7 +98,7 @@ def format_summary(summary: dict) -> list[str]:
         lines.append(f"  stream      {rec['samples']} samples = {_shown(rec['simulated_span_s'])} s simulated, "
                      f"{rec['sample_gaps']} gaps")
         m = rec.get("motion") or {}
-        if m and m.get("zero_one_k") is None and (m.get("window") or 0) < (m.get("window_needed") or 0):
+        if m.get("label") == "settling":
             lines.append(f"  motion      {_shown(m.get('label'))}: {_shown(m.get('window'))} of the "
                          f"{_shown(m.get('window_needed'))} Poincare events of {_shown(m.get('channel'))} that a "
                          "verdict needs (a longer --seconds gives one)")
