@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PROFILE = ROOT / "tests" / "nodes" / "fastdds_fast_discovery.xml"
+PROFILE = ROOT / "config" / "fastdds_fast_discovery.xml"
 
 
 def cpu_seconds(pid: int) -> float:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-PROFILE = ROOT / "tests" / "nodes" / "fastdds_fast_discovery.xml"
+PROFILE = ROOT / "config" / "fastdds_fast_discovery.xml"
 
 
 def cpu_seconds(pid: int) -> float:

@@ -81,6 +81,8 @@ DIAGNOSTICS_PERIOD_S = 1.0
 SPECTRUM_ROWS_LABEL = "bins"
 FREQUENCY_COLUMN = "frequency_hz"
 SIM_STATUS = "sim_node: simulation"
+#: logged once, when the first mesh_displacement batch arrives (`gear-dynamics live` waits for it)
+STREAM_RECEIVED = "mesh_displacement: stream received"
 
 
 #: node (not analysis) parameters: name -> (default, kind, unit, description, low, high, runtime)
@@ -185,6 +187,7 @@ class AnalysisNode(McapRecording, Node):
         self._busy_s = 0.0
         self._diag_wall, self._diag_cpu, self._diag_busy = time.monotonic(), time.process_time(), 0.0
         self._stream_error: str | None = None
+        self._stream_seen = False
 
         # ---- recording state (the recorder is optional: gear_dynamics_ros.recording.writer)
         self._init_recording()
@@ -264,6 +267,9 @@ class AnalysisNode(McapRecording, Node):
 
     def _on_batch(self, data: bytes) -> None:
         t, x, _ = _table(data, messages.decode_batch_cdr, messages.decode_batch)
+        if not self._stream_seen:  # `gear-dynamics live` counts its seconds from this line (see live.py)
+            self._stream_seen = True
+            self.get_logger().info(STREAM_RECEIVED + (f" (first batch at t = {t[0]:.6f} s)" if len(t) else ""))
         gap = self._analysis.add_batch(t, x)
         if gap:
             self.get_logger().warn(f"mesh_displacement: gap at {gap} ({self._analysis.gaps} in all); windows restart")

@@ -29,6 +29,9 @@ from ..model.parameters import ParameterError, default_preset_path
 #: recorder writes its first chunk (1 MB) after about 40 ms of stream
 START_UP_LIMIT_S = 60.0
 STREAMING_BYTES = 1_000_000
+#: the Fast DDS profile with faster discovery announcements, used unless the user names one
+DISCOVERY_PROFILE = "fastdds_fast_discovery.xml"
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
 def _start(module: str, params_file: Path, extra: list[str], env: dict[str, str], log: Path) -> subprocess.Popen:
@@ -175,6 +178,12 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
         env["ROS_DOMAIN_ID"] = str(random.randint(1, 200))
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_LOG_DIR", str(record / "ros_log"))
+    profile = params.parent / DISCOVERY_PROFILE
+    if not profile.is_file():
+        profile = default_preset_path("paper").parent / DISCOVERY_PROFILE
+    # first discovery between processes otherwise takes about 2.8 s about half the time (shared/ROS.md)
+    if profile.is_file() and not any(env.get(v) for v in PROFILE_VARIABLES):
+        env.update(dict.fromkeys(PROFILE_VARIABLES, str(profile)))
     before = set(record.glob("*.mcap"))
     logs = record / "ros_log"
     logs.mkdir(exist_ok=True)
@@ -186,8 +195,12 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
     sim = _start("sim_node", params, extra, env, logs / "sim_node.log")
     procs = {"sim_node": sim, "analysis_node": analysis, "recorder_node": recorder}
     try:
-        # the run's seconds count from when the stream reaches the file (start-up, the 800-period transient
-        # and discovery take a few seconds, more on a loaded machine)
+        # the run's seconds count from when the stream reaches the file and analysis_node has it too (start-up,
+        # the 800-period transient and discovery take a few seconds, more on a loaded machine; discovery may
+        # reach the two subscribers seconds apart, and a late analysis_node would miss its spectrum window)
+        from .analysis_node import STREAM_RECEIVED
+
+        analysis_log = logs / "analysis_node.log"
         started = None
         deadline = time.monotonic() + START_UP_LIMIT_S
         while time.monotonic() < deadline:
@@ -195,14 +208,17 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
             if dead:
                 raise RuntimeError(f"{', '.join(dead)} exited early; see {logs}")
             new = set(record.glob("*.mcap")) - before
-            if started is None and any(f.stat().st_size > STREAMING_BYTES for f in new):
+            if (started is None and any(f.stat().st_size > STREAMING_BYTES for f in new)
+                    and STREAM_RECEIVED.encode() in analysis_log.read_bytes()):
                 started = time.monotonic()
                 deadline = started + seconds
             time.sleep(0.1)
         if started is None:
             silent = [n for n in procs if not (logs / f"{n}.log").stat().st_size]
             hint = f" ({', '.join(silent)} logged nothing: still starting)" if silent else ""
-            raise RuntimeError(f"no stream reached the recording within {START_UP_LIMIT_S:g} s{hint}; see {logs}")
+            where = ("the recording" if not any(f.stat().st_size > STREAMING_BYTES for f in new)
+                     else "analysis_node")
+            raise RuntimeError(f"no stream reached {where} within {START_UP_LIMIT_S:g} s{hint}; see {logs}")
     finally:
         for name in ("sim_node", "analysis_node", "recorder_node"):  # the source first, the recorder last
             p = procs[name]

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PROFILE = Path(__file__).with_name("fastdds_fast_discovery.xml")
+PROFILE = ROOT / "config" / "fastdds_fast_discovery.xml"
 #: discovery between two processes takes 0.2 - 3 s here; leave ample room on a loaded machine
 MATCH_TIMEOUT_S = 30.0
 
