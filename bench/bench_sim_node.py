@@ -26,8 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from gear_dynamics_ros.nodes.live import discovery_profile
+
 ROOT = Path(__file__).resolve().parents[1]
-PROFILE = ROOT / "config" / "fastdds_fast_discovery.xml"
+PROFILE = discovery_profile()
 
 
 def cpu_seconds(pid: int) -> float:

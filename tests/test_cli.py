@@ -19,11 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from .conftest import PAPER_CHANNELS
 
-CHANNELS = (
-    ["x_s1p1", "x_s1p2", "x_s1p3", "x_r1p1", "x_r1p2", "x_r1p3", "x_s2p1", "x_s2p2", "x_s2p3", "x_s2p4", "x_r2p1", "x_r2p2", "x_r2p3", "x_r2p4", "x_c1s2"]
-)
+REPO = Path(__file__).resolve().parents[1]
 
 # ---- MODEL.md sections 5-6, by hand ----------------------------------------
 _M_S1, _M_P1, _M_C1 = 6.355e-4 / 0.033**2, 0.005 / 0.058**2, 0.053 / 0.092**2
@@ -102,7 +100,7 @@ def test_npz_output(tmp_path):
         t, tau, x, xdot = data["t"], data["tau"], data["x"], data["xdot"]
         assert x.shape == (n, 15) and xdot.shape == (n, 15)
         assert tau.shape == (n,) and t.shape == (n,)
-        assert [str(c) for c in data["channels"]] == CHANNELS
+        assert [str(c) for c in data["channels"]] == PAPER_CHANNELS
         np.testing.assert_allclose(t, tau / W_D, rtol=1e-12)
         np.testing.assert_allclose(np.diff(tau), DTAU, rtol=1e-9)
         assert np.all(np.isfinite(x)) and np.all(np.isfinite(xdot))
@@ -126,7 +124,7 @@ def test_csv_output(tmp_path):
         rows = list(csv.reader(fh))
     header, body = rows[0], rows[1:]
     assert ",".join(header).startswith("t,tau,x_s1p1")
-    assert header[: 2 + 15] == ["t", "tau"] + CHANNELS
+    assert header[: 2 + 15] == ["t", "tau"] + PAPER_CHANNELS
     assert len(header) == 2 + 2 * 15
     assert len(body) == math.ceil(20 * PERIOD / DTAU)
     values = np.array(body, dtype=float)

@@ -148,7 +148,7 @@ def _clean(value: float) -> str:
 class AnalysisNode(McapRecording, Node):
     """Rolling spectra and motion verdicts of the live stream; records the topics to MCAP."""
 
-    RECORD_RETRY_NOTE = "; retrying every 10 s, the analysis goes on"
+    RECORD_RETRY_NOTE = McapRecording.RECORD_RETRY_NOTE + ", the analysis goes on"
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)

@@ -34,6 +34,11 @@ DISCOVERY_PROFILE = "fastdds_fast_discovery.xml"
 PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
+def discovery_profile() -> Path:
+    """The shipped Fast DDS profile with faster discovery announcements (config/, installed with the presets)."""
+    return default_preset_path("paper").parent / DISCOVERY_PROFILE
+
+
 def _start(module: str, params_file: Path, extra: list[str], env: dict[str, str], log: Path) -> subprocess.Popen:
     cmd = [sys.executable, "-m", f"gear_dynamics_ros.nodes.{module}", "--ros-args", "--params-file",
            str(params_file), *extra]
@@ -178,10 +183,8 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
         env["ROS_DOMAIN_ID"] = str(random.randint(1, 200))
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_LOG_DIR", str(record / "ros_log"))
-    profile = params.parent / DISCOVERY_PROFILE
-    if not profile.is_file():
-        profile = default_preset_path("paper").parent / DISCOVERY_PROFILE
     # first discovery between processes otherwise takes about 2.8 s about half the time (shared/ROS.md)
+    profile = discovery_profile()
     if profile.is_file() and not any(env.get(v) for v in PROFILE_VARIABLES):
         env.update(dict.fromkeys(PROFILE_VARIABLES, str(profile)))
     before = set(record.glob("*.mcap"))
@@ -202,22 +205,23 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
 
         analysis_log = logs / "analysis_node.log"
         started = None
+        recorded = False
         deadline = time.monotonic() + START_UP_LIMIT_S
         while time.monotonic() < deadline:
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 raise RuntimeError(f"{', '.join(dead)} exited early; see {logs}")
-            new = set(record.glob("*.mcap")) - before
-            if (started is None and any(f.stat().st_size > STREAMING_BYTES for f in new)
-                    and STREAM_RECEIVED.encode() in analysis_log.read_bytes()):
-                started = time.monotonic()
-                deadline = started + seconds
+            if started is None:
+                new = set(record.glob("*.mcap")) - before
+                recorded = recorded or any(f.stat().st_size > STREAMING_BYTES for f in new)
+                if recorded and STREAM_RECEIVED.encode() in analysis_log.read_bytes():
+                    started = time.monotonic()
+                    deadline = started + seconds
             time.sleep(0.1)
         if started is None:
             silent = [n for n in procs if not (logs / f"{n}.log").stat().st_size]
             hint = f" ({', '.join(silent)} logged nothing: still starting)" if silent else ""
-            where = ("the recording" if not any(f.stat().st_size > STREAMING_BYTES for f in new)
-                     else "analysis_node")
+            where = "analysis_node" if recorded else "the recording"
             raise RuntimeError(f"no stream reached {where} within {START_UP_LIMIT_S:g} s{hint}; see {logs}")
     finally:
         for name in ("sim_node", "analysis_node", "recorder_node"):  # the source first, the recorder last

@@ -132,7 +132,7 @@ class McapRecording:
     """The recording half of a node (see the module for what the host provides)."""
 
     #: appended to a recording error in the log: what the node does about it
-    RECORD_RETRY_NOTE = "; retrying every 10 s"
+    RECORD_RETRY_NOTE = f"; retrying every {RECORD_RETRY_S:g} s"
 
     def _init_recording(self) -> None:
         self._recorder: Any = None

@@ -177,13 +177,12 @@ class Player:
             if self.clock_period is not None and now >= self.next_clock:
                 self.ros.publish_clock(start_ns + int((now - wall0) * self.rate * 1e9))
                 self.next_clock = now + self.clock_period
-            next_clock = self.next_clock
             remaining = due - now
             if remaining <= 0:
                 return True
             step = min(remaining, 0.05)
             if self.clock_period is not None:
-                step = min(step, max(0.0, next_clock - now))
+                step = min(step, max(0.0, self.next_clock - now))
             time.sleep(step)
 
     def play_once(self, first_ns: int) -> bool:

@@ -339,11 +339,10 @@ class MeshStepper:
         nm = self._num_meshes
         w = self._work["w"]
         self.u, self.v = w[8].copy(), w[9].copy()
+        mode = self.mode.copy()
         for i in range(n):
-            l, old = int(self._pending[1 + i]), int(self._pending[1 + nm + i])
-            self.mode[l] = old
-            self._act[l] = 1.0 if old != 0 else 0.0
-            self._off[l] = old * self._backlash
+            mode[self._pending[1 + i]] = self._pending[1 + nm + i]
+        self._set_modes(mode)
         self._pending[0] = 0
         self._ex_valid[0] = 0
 

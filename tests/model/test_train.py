@@ -22,11 +22,7 @@ from gear_dynamics_ros.model.train import (
     stage_frequency_ratios,
 )
 
-from ..conftest import PAPER, PHYSICAL
-
-PAPER_CHANNELS = (
-    ["x_s1p1", "x_s1p2", "x_s1p3", "x_r1p1", "x_r1p2", "x_r1p3", "x_s2p1", "x_s2p2", "x_s2p3", "x_s2p4", "x_r2p1", "x_r2p2", "x_r2p3", "x_r2p4", "x_c1s2"]
-)
+from ..conftest import PAPER, PAPER_CHANNELS, PHYSICAL
 
 # ---- Table 1 (MODEL.md section 6) --------------------------------------------
 TABLE = {

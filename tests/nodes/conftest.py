@@ -20,8 +20,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gear_dynamics_ros.nodes.live import discovery_profile
+
 ROOT = Path(__file__).resolve().parents[2]
-PROFILE = ROOT / "config" / "fastdds_fast_discovery.xml"
+PROFILE = discovery_profile()
 #: discovery between two processes takes 0.2 - 3 s here; leave ample room on a loaded machine
 MATCH_TIMEOUT_S = 30.0
 

@@ -272,7 +272,6 @@ def test_setting_the_same_backlash_changes_nothing():
     assert np.array_equal(a.advance(3000).x, b.advance(3000).x)
 
 
-
 def test_set_state_of_another_train_is_refused_unchanged():
     """The kernel indexes the state without bounds checks: a state of another train must not get in."""
     from gear_dynamics_ros.model.parameters import ParameterError
