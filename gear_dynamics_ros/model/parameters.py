@@ -384,34 +384,117 @@ def _ros_yaml_loader():
     return RosParameterLoader
 
 
-def _parse_yaml(text: str, origin: str) -> Any:
+def _yaml_error_text(err: Exception) -> str:
+    """A YAML error in one line: the problem and where (line and column, 1-based)."""
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return f"{where}{' '.join(str(problem).split())}"
+
+
+def parse_yaml(text: str, origin: str) -> Any:
     import yaml
 
     try:
         return yaml.load(text, Loader=_ros_yaml_loader())
     except yaml.YAMLError as err:
-        raise ParameterError(f"{origin}: not valid YAML: {err}") from None
+        raise ParameterError(f"{origin}: not valid YAML: {_yaml_error_text(err)}") from None
 
 
-def read_parameter_file(path: str | Path, node: str = NODE_BLOCK) -> dict[str, Any]:
-    """The ``ros__parameters`` of ``node`` (and of ``/**``) in a ROS 2 parameter file."""
+def nearest_known(key: str, known: Collection[str]) -> str | None:
+    """The known name closest to a mistyped key (difflib's ratio), None if nothing is close."""
+    import difflib
+
+    close = difflib.get_close_matches(key, sorted(known), n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def unknown_parameter_message(key: str, known: Collection[str], where: str) -> str:
+    """One line for an unknown parameter key, the same words from every node and from ``gear-dynamics``."""
+    near = nearest_known(key, known)
+    hint = f"nearest known: {near!r}" if near else f"known: {', '.join(sorted(known))}"
+    return f"{where}: unknown parameter {key!r}; {hint}"
+
+
+def read_yaml_file(path: str | Path) -> dict[str, Any]:
+    """The top level of a ROS 2 parameter file: node name -> block; a ParameterError of one line
+    for a missing, unreadable, non-UTF-8 or malformed file."""
     path = Path(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as err:
-        raise ParameterError(f"cannot read parameter file {str(path)!r}: {err.strerror}") from None
-    data = _parse_yaml(text, str(path))
+        raise ParameterError(f"cannot read parameter file {str(path)!r}: {err.strerror or err}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw[: err.start].count(b"\n") + 1
+        raise ParameterError(f"parameter file {str(path)!r}: not UTF-8 text (byte {err.start}, line {line})") from None
+    data = parse_yaml(text, f"parameter file {str(path)!r}")
     if not isinstance(data, dict):
-        raise ParameterError(f"{path}: expected a mapping of node names to 'ros__parameters', saw {type(data).__name__}")
-    found: dict[str, Any] = {}
-    for key in ("/**", node, "/" + node):
-        block = data.get(key)
-        if block is None:
-            continue
+        raise ParameterError(f"parameter file {str(path)!r}: expected a mapping of node names to "
+                             f"'ros__parameters', saw {type(data).__name__}")
+    for key, block in data.items():
         if not isinstance(block, dict) or not isinstance(block.get("ros__parameters"), dict):
-            raise ParameterError(f"{path}: block {key!r} has no 'ros__parameters' mapping")
-        found.update(block["ros__parameters"])
-    if not found:
+            raise ParameterError(f"parameter file {str(path)!r}: block {key!r} has no 'ros__parameters' mapping")
+    return data
+
+
+def flatten_parameters(block: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested parameter mappings as ROS 2 names them (``a: {b: 1}`` is ``a.b``)."""
+    out: dict[str, Any] = {}
+    for key, value in block.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(flatten_parameters(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def _name_matches(pattern: str, fqn: str) -> bool:
+    """rcl's node-name matching of a parameter-file key: '*' is one token, '**' any number of them."""
+    tokens = [t for t in ("/" + pattern.lstrip("/")).split("/") if t]
+    names = [t for t in fqn.split("/") if t]
+
+    def match(i: int, j: int) -> bool:
+        if i == len(tokens):
+            return j == len(names)
+        if tokens[i] == "**":
+            return any(match(i + 1, k) for k in range(j, len(names) + 1))
+        return j < len(names) and tokens[i] in ("*", names[j]) and match(i + 1, j + 1)
+
+    return match(0, 0)
+
+
+def node_blocks(data: Mapping[str, Any], fqn: str) -> list[tuple[str, dict[str, Any]]]:
+    """(key, flattened parameters) of every block of a parameter file that applies to the node named
+    fqn ('/sim_node', '/ns/sim_node'), in file order; the key '/**' marks the blocks for every node."""
+    return [(key, flatten_parameters(block["ros__parameters"])) for key, block in data.items()
+            if _name_matches(str(key), fqn)]
+
+
+def is_shared_block(key: str) -> bool:
+    """True for a block that names no node (``/**``): its keys may be meant for other nodes."""
+    return str(key).strip() in ("/**", "**")
+
+
+def read_parameter_file(path: str | Path, node: str = NODE_BLOCK, known: Collection[str] | None = None
+                        ) -> dict[str, Any]:
+    """The ``ros__parameters`` of ``node`` (and of ``/**``) in a ROS 2 parameter file.
+
+    With ``known``, a key of the node's own block outside it is refused (a ``/**`` block may hold
+    keys for other nodes: those outside ``known`` are left out).
+    """
+    data = read_yaml_file(path)
+    found: dict[str, Any] = {}
+    for key, block in node_blocks(data, "/" + node):
+        for name, value in block.items():
+            if known is not None and name not in known:
+                if is_shared_block(key):
+                    continue
+                raise ParameterError(unknown_parameter_message(name, known, f"{path}: block {key!r}"))
+            found[name] = value
+    if not found and not any(True for _ in node_blocks(data, "/" + node)):
         raise ParameterError(f"{path}: no '{node}:' or '/**:' block with 'ros__parameters'; saw blocks {list(data)}")
     return found
 
@@ -423,7 +506,7 @@ def parse_assignment(text: str, extra_keys: Collection[str] = ()) -> tuple[str, 
     key = key.strip()
     if not sep or not key:
         raise ParameterError(f"--set {text!r}: expected key=value")
-    value = _parse_yaml(raw, f"--set {key}")
+    value = parse_yaml(raw, f"--set {key}")
     if key not in SPECS_BY_NAME and key not in DERIVED_INPUTS and key not in extra_keys:
         known = ", ".join([*sorted(SPECS_BY_NAME), *DERIVED_INPUTS, *sorted(extra_keys)])
         raise ParameterError(f"--set {text!r}: unknown parameter {key!r}; known: {known}")
@@ -434,9 +517,12 @@ def load_parameters(
     files: list[str | Path], assignments: list[str] | None = None, overrides: Mapping[str, Any] | None = None
 ) -> GearTrainParameters:
     """Layer parameter files (later wins), then ``key=value`` assignments, then validate."""
+    from .node_parameters import NODE_PARAMETERS  # sim_node's own keys: known in its block, not model values
+
+    known = {*SPECS_BY_NAME, *DERIVED_INPUTS, *NODE_PARAMETERS}
     merged: dict[str, Any] = {}
     for f in files:
-        block = read_parameter_file(f)
+        block = {k: v for k, v in read_parameter_file(f, known=known).items() if k not in NODE_PARAMETERS}
         # omega_m and input_speed are two views of one value: the later one wins
         for key, other in (("input_speed", "omega_m"), ("omega_m", "input_speed")):
             if key in block and other not in block:

@@ -74,6 +74,7 @@ from .mcap_recording import (
     read_only_refusal,
 )
 from .mcap_recording import type_name as _type_name
+from .parameter_gate import CommandLineParameters, ParameterGate
 from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
 
 NODE_NAME = "analysis_node"
@@ -150,8 +151,11 @@ class AnalysisNode(McapRecording, Node):
 
     RECORD_RETRY_NOTE = McapRecording.RECORD_RETRY_NOTE + ", the analysis goes on"
 
-    def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+    def __init__(self, *, command_line: CommandLineParameters | None = None, **node_kwargs: Any) -> None:
+        floats = [s.name for s in SETTINGS if s.kind == "float"] + [
+            name for name, spec in NODE_PARAMETERS.items() if spec[1] == "float"]
+        self._gate = ParameterGate(NODE_NAME, floats, command_line, node_kwargs.get("namespace", ""))
+        super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
         values: dict[str, Any] = {}
         for spec in SETTINGS:
             default = list(spec.default) if spec.kind == "str[]" else spec.default
@@ -170,6 +174,7 @@ class AnalysisNode(McapRecording, Node):
             reason = self._check_node_value(name, self._node[name])
             if reason:
                 raise ParameterError(reason)
+        self._gate.refuse_unknown(self)
 
         self._analysis = RollingAnalysis(settings)
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="classify")
@@ -398,6 +403,9 @@ class AnalysisNode(McapRecording, Node):
         """(reason for refusal or None, analysis changes, node-parameter changes), without side effects."""
         analysis: dict[str, Any] = {}
         node: dict[str, Any] = {}
+        unknown = self._gate.unknown_refusal(self, params)
+        if unknown:
+            return unknown, {}, {}
         for p in params:
             name = p.name
             if name not in SETTINGS_BY_NAME and name not in NODE_PARAMETERS:
@@ -424,6 +432,7 @@ class AnalysisNode(McapRecording, Node):
 
     def _before_set(self, params: list[Parameter]) -> list[Parameter]:
         # runs before rclpy's own range and read-only checks, so every refusal is recorded
+        params = self._gate.before_set(self, params)[0]
         reason = self._validate(params)[0]
         if reason:
             self._refused += 1

@@ -55,6 +55,7 @@ from .mcap_recording import (
     read_only_refusal,
     type_name,
 )
+from .parameter_gate import CommandLineParameters, ParameterGate
 from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
 
 NODE_NAME = "recorder_node"
@@ -81,8 +82,10 @@ def recorded_topics() -> list[tuple[str, type, QoSProfile, QoSProfile]]:
 class RecorderNode(McapRecording, Node):
     """Records the package's topics to MCAP (see the module)."""
 
-    def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+    def __init__(self, *, command_line: CommandLineParameters | None = None, **node_kwargs: Any) -> None:
+        floats = [name for name, spec in RECORD_PARAMETERS.items() if spec[1] == "float"]
+        self._gate = ParameterGate(NODE_NAME, floats, command_line, node_kwargs.get("namespace", ""))
+        super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
         self._node: dict[str, Any] = {}
         for name, spec in RECORD_PARAMETERS.items():
             default, kind, unit, text, low, high, runtime = spec
@@ -92,6 +95,7 @@ class RecorderNode(McapRecording, Node):
             reason = check_value(name, self._node[name], spec)
             if reason:
                 raise ParameterError(reason)
+        self._gate.refuse_unknown(self)
         self._init_recording()
         self._record_topics: dict[str, tuple[str, QoSProfile]] = {}
         self._record_only: list[Any] = []  # everything is subscribed from the start
@@ -166,6 +170,9 @@ class RecorderNode(McapRecording, Node):
     # ------------------------------------------------------------------ parameters
 
     def _refusal(self, params: list[Parameter]) -> str | None:
+        unknown = self._gate.unknown_refusal(self, params)
+        if unknown:
+            return unknown
         for p in params:
             if p.name not in RECORD_PARAMETERS:
                 continue  # rclpy's own (use_sim_time, ...)
@@ -179,6 +186,7 @@ class RecorderNode(McapRecording, Node):
 
     def _before_set(self, params: list[Parameter]) -> list[Parameter]:
         # runs before rclpy's own type and read-only checks, so every refusal is counted and logged
+        params = self._gate.before_set(self, params)[0]
         reason = self._refusal(params)
         if reason:
             self._refused += 1

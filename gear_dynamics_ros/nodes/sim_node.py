@@ -69,6 +69,8 @@ from ..sensor.chain import SensorChain
 from ..solver.stepper import MeshStepper
 from . import messages
 from .descriptors import descriptor, type_refusal
+from ..model.node_parameters import NODE_PARAMETERS, sim_node_float_names
+from .parameter_gate import CommandLineParameters, ParameterGate
 from .spin import QUIET_PUBLISHER, run_until_signal
 
 NODE_NAME = "sim_node"
@@ -82,30 +84,6 @@ REBUILD_MODEL = ("torque_in", "fault_gear", "fault_stage", "fault_planet", "faul
 #: a realtime batch never integrates more than this many nominal batches (the rest waits or is dropped)
 MAX_BATCH_FACTOR = 4
 DIAGNOSTICS_PERIOD_S = 1.0
-
-
-#: node (not model) parameters: name -> (default, unit, description, low, high, runtime)
-NODE_PARAMETERS: dict[str, tuple[Any, str, str, float | None, float | None, bool]] = {
-    "realtime": (True, "", "true: simulated time follows the wall clock; false: as fast as possible, publishing /clock",
-                 None, None, False),
-    "batch_rate": (100.0, "Hz", "messages per second of wall clock (realtime) or of simulated time", 1.0, 1000.0, False),
-    "speed_ramp_limit": (0.0, "rad/s^2", "largest rate of change of the input speed, applied per batch; 0 = instantaneous",
-                         0.0, 1e9, True),
-    "max_backlog": (0.5, "s", "realtime: a backlog beyond this is dropped (the schedule skips ahead)", 0.01, 60.0, True),
-    "sensor_outputs": (True, "", "publish mesh forces, SI displacements, accelerometers and the tachometer",
-                       None, None, False),
-    "accelerometer_angle": (0.0, "rad", "position of each stage's housing accelerometer (planet 1 starts at 0)",
-                            -7.0, 7.0, False),
-    "accelerometer_path_width": (2.0944, "rad", "angular width of the planet-pass transfer window", 0.01, 6.2832,
-                                 False),
-    "accelerometer_resonance_hz": (9000.0, "Hz", "housing/sensor resonance", 10.0, 25000.0, False),
-    "accelerometer_damping": (0.05, "", "damping ratio of that resonance", 0.001, 0.99, False),
-    "accelerometer_modal_mass": (5.0, "kg", "modal mass of the housing mode", 0.001, 1e6, False),
-    "accelerometer_antialias_hz": (20000.0, "Hz", "anti-alias low-pass cut-off", 10.0, 25000.0, False),
-    "accelerometer_snr_db": (40.0, "dB", "signal-to-noise ratio of the accelerometer", -20.0, 200.0, False),
-}
-
-
 
 
 def check_node_value(name: str, value: Any) -> str | None:
@@ -145,8 +123,9 @@ def _stamp(seconds: float) -> Time:
 class SimNode(Node):
     """Streams the simulated mesh displacements at the wall clock's pace (or as fast as possible)."""
 
-    def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+    def __init__(self, *, command_line: CommandLineParameters | None = None, **node_kwargs: Any) -> None:
+        self._gate = ParameterGate(NODE_NAME, sim_node_float_names(), command_line, node_kwargs.get("namespace", ""))
+        super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
         preset = read_parameter_file(default_preset_path("paper"))
         values: dict[str, Any] = {}
         for spec in PARAMETER_SPECS:
@@ -166,6 +145,7 @@ class SimNode(Node):
             reason = check_node_value(name, self._node[name])
             if reason:
                 raise ParameterError(reason)
+        self._gate.refuse_unknown(self)
 
         self._stepper = MeshStepper(self._params)
         train = self._stepper.train
@@ -430,8 +410,9 @@ class SimNode(Node):
 
     def _before_set(self, params: list[Parameter]) -> list[Parameter]:
         # runs before rclpy's own range and read-only checks, so every refusal is recorded
+        params, unknown = self._gate.before_set(self, params)
         if not self._syncing:
-            reason = self._validate(params)[0]
+            reason = unknown or self._validate(params)[0]
             if reason:
                 self._refuse(f"parameter change {[p.name for p in params]}", reason)
         return params
@@ -439,6 +420,9 @@ class SimNode(Node):
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         if self._syncing:
             return SetParametersResult(successful=True)
+        unknown = self._gate.unknown_refusal(self, params)
+        if unknown:
+            return SetParametersResult(successful=False, reason=unknown)
         reason, model, node = self._validate(params)
         if reason:
             return SetParametersResult(successful=False, reason=reason)

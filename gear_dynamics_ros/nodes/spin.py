@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -11,11 +12,16 @@ import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ..model.parameters import ParameterError
 from .executor import DirectExecutor
+from .parameter_gate import CommandLineParameters
+
+#: what rcl raises for a parameter file it cannot parse
+RCLError = _rclpy.RCLError
 
 #: By default rclpy gives every publisher and subscription two event handlers (warnings on an
 #: incompatible QoS or type), and the executor walks every handler on every wake: at 100 batches
@@ -62,8 +68,10 @@ def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[s
     executor = None
     status = 0
     try:
+        # the parameter files are checked before rcl parses them (its errors are many-line tracebacks)
+        command_line = CommandLineParameters.from_args(sys.argv if args is None else args)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = make_node()
+        node = make_node(command_line=command_line)
         executor = DirectExecutor()
         executor.add_node(node)
         while stop["signal"] is None and rclpy.ok():
@@ -73,8 +81,10 @@ def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[s
             executor.spin_once(timeout_sec=0.02)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ParameterError, InvalidParameterTypeException, InvalidParameterValueException) as err:
-        rclpy.logging.get_logger(node_name).fatal(f"invalid parameters: {err}")
+    except (ParameterError, InvalidParameterTypeException, InvalidParameterValueException, RCLError) as err:
+        # one line, also before rclpy.init (whose logging is not set up then)
+        text = " ".join(str(err).split("\n", 1)[0].split())
+        print(f"[FATAL] [{node_name}]: invalid parameters: {text}", file=sys.stderr, flush=True)
         status = 1
     finally:
         if executor is not None:
