@@ -235,6 +235,13 @@ def main(args: list[str] | None = None) -> int:
     from ..recording.reader import McapRecording
 
     argv = list(sys.argv if args is None else ["replay", *args])
+    from ..model.parameters import ParameterError
+    from .parameter_gate import CommandLineParameters
+
+    try:  # a bad --params-file is one line here (rcl's own parser raises a traceback)
+        CommandLineParameters.from_args(argv)
+    except ParameterError as err:
+        return _error(str(err))
     parser = build_parser()
     options = parser.parse_args(remove_ros_args(argv)[1:])
     problem = _check(options)

@@ -53,6 +53,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, String
 
+from ..model.node_parameters import NODE_PARAMETERS, sim_node_float_names
 from ..model.parameters import (
     PARAMETER_SPECS,
     SPECS_BY_NAME,
@@ -69,7 +70,6 @@ from ..sensor.chain import SensorChain
 from ..solver.stepper import MeshStepper
 from . import messages
 from .descriptors import descriptor, type_refusal
-from ..model.node_parameters import NODE_PARAMETERS, sim_node_float_names
 from .parameter_gate import CommandLineParameters, ParameterGate
 from .spin import QUIET_PUBLISHER, run_until_signal
 

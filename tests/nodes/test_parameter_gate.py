@@ -190,3 +190,13 @@ def test_whole_numbers_for_floats_and_unknown_names_at_runtime(launch, tmp_path)
     names = call(getter, GetParameters.Request(names=["xii"])).values
     assert all(v.type == ParameterType.PARAMETER_NOT_SET for v in names)  # never declared by the refusal
     assert sim.alive()
+
+
+def test_replay_bad_parameter_file_is_one_line(ros_env, tmp_path):
+    bad = write(tmp_path, "bad.yaml", b"replay:\n  ros__parameters:\n    a: [1,\n")
+    result = subprocess.run([sys.executable, "-m", "gear_dynamics_ros.nodes.replay", str(tmp_path / "x.mcap"),
+                             "--ros-args", "--params-file", str(bad)], cwd=ROOT, env=ros_env["env"],
+                            capture_output=True, text=True, timeout=REFUSAL_TIMEOUT_S, check=False)
+    assert result.returncode == 2
+    line = one_line(result.stderr)
+    assert str(bad) in line and "not valid YAML" in line, line
