@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from ..model.parameters import ParameterSpec
 from ..model.train import mesh_per_sun_turn
 from .motion import MAX_PERIOD, MotionClass, classify
 
@@ -50,40 +51,28 @@ MAX_CHANNELS = 16
 # ---------------------------------------------------------------------- settings
 
 
-@dataclass(frozen=True)
-class Setting:
-    """One analysis setting: default, unit, bounds (inclusive) and meaning."""
-
-    name: str
-    kind: str  # "int", "float", "str", "str[]"
-    default: Any
-    unit: str
-    description: str
-    low: float | None = None
-    high: float | None = None
-
-    def allowed(self) -> str:
-        if self.kind == "str[]":
-            return f"1 to {MAX_CHANNELS} distinct channel names of the stream"
-        if self.kind == "str":
-            return "a channel name of the stream"
-        return f"{'an integer' if self.kind == 'int' else 'a float'} in [{self.low:g}, {self.high:g}]" + (
-            f" {self.unit}" if self.unit else "")
+def _setting(name: str, kind: str, default: Any, unit: str, description: str, low: float | None = None,
+            high: float | None = None) -> ParameterSpec:
+    """One analysis setting (a runtime parameter of analysis_node): default, unit, bounds (inclusive), meaning."""
+    allowed = {"str[]": f"1 to {MAX_CHANNELS} distinct channel names of the stream",
+               "str": "a channel name of the stream"}.get(kind, "")
+    return ParameterSpec(name, kind, unit, description, low=low, high=high, default=default, runtime=True,
+                         allowed_text=allowed)
 
 
-SETTINGS: tuple[Setting, ...] = (
-    Setting("spectrum_channels", "str[]", ("x_r1p1",), "", "channels whose Welch spectrum is published"),
-    Setting("welch_length", "int", 8192, "samples",
+SETTINGS: tuple[ParameterSpec, ...] = (
+    _setting("spectrum_channels", "str[]", ("x_r1p1",), "", "channels whose Welch spectrum is published"),
+    _setting("welch_length", "int", 8192, "samples",
             "samples per Welch segment (bin width = sample_rate / welch_length; 8192 -> 6.25 Hz at 51.2 kHz); "
             "at most the spectrum window", 16, 1 << 20),
-    Setting("welch_overlap", "float", 0.5, "", "overlap of consecutive Welch segments, fraction of a segment",
+    _setting("welch_overlap", "float", 0.5, "", "overlap of consecutive Welch segments, fraction of a segment",
             0.0, 0.95),
-    Setting("spectrum_window_s", "float", 1.0, "s", "simulated time the spectrum is computed over", 0.01, 60.0),
-    Setting("spectrum_peaks", "int", 5, "", "dominant peaks per channel reported on /diagnostics", 1, 20),
-    Setting("classify_window", "int", 256, "events",
+    _setting("spectrum_window_s", "float", 1.0, "s", "simulated time the spectrum is computed over", 0.01, 60.0),
+    _setting("spectrum_peaks", "int", 5, "", "dominant peaks per channel reported on /diagnostics", 1, 20),
+    _setting("classify_window", "int", 256, "events",
             f"Poincare events classified (the 0-1 test needs 100; period-n up to n = {MAX_PERIOD})", 100, 4096),
-    Setting("classify_channel", "str", "x_r1p1", "", "channel whose Poincare values are classified"),
-    Setting("settle_s", "float", 0.05, "s",
+    _setting("classify_channel", "str", "x_r1p1", "", "channel whose Poincare values are classified"),
+    _setting("settle_s", "float", 0.05, "s",
             "simulated time discarded after an operating-point change (batches in flight and the transient), "
             "before the windows refill", 0.0, 10.0),
 )

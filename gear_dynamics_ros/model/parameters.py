@@ -28,20 +28,29 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One model parameter: its type, unit and allowed values."""
+    """One parameter of the model or of a node: its type, unit, allowed values and, for a node's own
+    parameters, its default and whether it may change while the node runs. Every node declares its ROS
+    parameters from these (nodes/parameter_gate.py)."""
 
     name: str
-    kind: str  # "float", "int", "bool", "str", "float[]", "int[]"
+    kind: str  # "float", "int", "bool", "str", "float[]", "int[]", "str[]"
     unit: str
     description: str
-    low: float | None = None  # inclusive lower bound (floats, ints, list items)
+    low: float | None = None  # inclusive lower bound (floats, ints, list items; a str's shortest length)
     high: float | None = None  # inclusive upper bound
     positive: bool = False  # strictly > 0
     choices: tuple[str, ...] = ()
     length: str = ""  # for lists: "stages", "joints", "coordinates"
+    default: Any = None  # a node parameter's default (model parameters take theirs from the presets)
+    runtime: bool = False  # may change while a node runs
+    allowed_text: str = ""  # what is allowed, where the bounds do not say it (a path, channel names)
 
     def allowed(self) -> str:
         """Human-readable statement of what is allowed."""
+        if self.allowed_text:
+            return self.allowed_text
+        if self.kind == "bool":
+            return "true or false"
         parts = []
         if self.kind.endswith("[]"):
             parts.append(f"a list of {self.kind[:-2]} with one entry per {self.length[:-1]}")
@@ -51,13 +60,16 @@ class ParameterSpec:
             parts.append("one of " + ", ".join(repr(c) for c in self.choices))
         if self.positive:
             parts.append("> 0")
-        if self.low is not None and self.high is not None:
-            parts.append(f"in [{self.low:g}, {self.high:g}]")
-        elif self.low is not None:
-            parts.append(f">= {self.low:g}")
-        elif self.high is not None:
-            parts.append(f"<= {self.high:g}")
-        return ", ".join(parts)
+        low, high = (self.low, self.high) if not self.kind.startswith("int") else (
+            None if self.low is None else int(self.low), None if self.high is None else int(self.high))
+        if low is not None and high is not None:
+            parts.append(f"in [{low:g}, {high:g}]" if not self.kind.startswith("int") else f"in [{low}, {high}]")
+        elif low is not None:
+            parts.append(f">= {low:g}")
+        elif high is not None:
+            parts.append(f"<= {high:g}")
+        unit = f" {self.unit}" if self.unit and self.unit != "dimensionless" and self.low is not None else ""
+        return ", ".join(parts) + unit
 
 
 def _spec(name, kind, unit, description, **kw) -> ParameterSpec:
@@ -226,6 +238,8 @@ def _check_scalar(spec: ParameterSpec, value: Any) -> Any:
             raise ParameterError(f"{seen}: wrong type {type(value).__name__}; allowed: {spec.allowed()}")
         if spec.choices and value not in spec.choices:
             raise ParameterError(f"{seen}: not allowed; allowed: {spec.allowed()}")
+        if spec.low is not None and len(value) < spec.low:
+            raise ParameterError(f"{seen}: too short; allowed: {spec.allowed()}")
         return value
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         hint = ""
@@ -250,14 +264,18 @@ def _check_scalar(spec: ParameterSpec, value: Any) -> Any:
     return value
 
 
-def check_value(name: str, value: Any) -> Any:
-    """Check one value against its spec, returning it normalised (tuples for lists).
+def refusal(spec: ParameterSpec, value: Any) -> str | None:
+    """Why value is refused for spec (the words of :func:`check_value`), None if it is allowed."""
+    try:
+        check_spec_value(spec, value)
+    except ParameterError as err:
+        return str(err)
+    return None
 
-    List lengths are checked by :func:`validate`, which sees the whole set.
-    """
-    if name not in SPECS_BY_NAME:
-        raise ParameterError(f"unknown parameter {name!r}; known: {', '.join(sorted(SPECS_BY_NAME))}")
-    spec = SPECS_BY_NAME[name]
+
+def check_spec_value(spec: ParameterSpec, value: Any) -> Any:
+    """Check one value against a spec (a model's or a node's), returning it normalised (tuples for lists)."""
+    name = spec.name
     if spec.kind.endswith("[]"):
         if not isinstance(value, (list, tuple)):
             raise ParameterError(f"{name} = {value!r}: wrong type {type(value).__name__}; allowed: {spec.allowed()}")
@@ -269,6 +287,16 @@ def check_value(name: str, value: Any) -> Any:
                 raise ParameterError(f"{name}[{i}]: {str(err).split(': ', 1)[1]} (seen {list(value)!r})") from None
         return tuple(out)
     return _check_scalar(spec, value)
+
+
+def check_value(name: str, value: Any) -> Any:
+    """Check one value against its spec, returning it normalised (tuples for lists).
+
+    List lengths are checked by :func:`validate`, which sees the whole set.
+    """
+    if name not in SPECS_BY_NAME:
+        raise ParameterError(f"unknown parameter {name!r}; known: {', '.join(sorted(SPECS_BY_NAME))}")
+    return check_spec_value(SPECS_BY_NAME[name], value)
 
 
 def mesh_frequency_from_input_speed(values: Mapping[str, Any], input_speed: float) -> float:

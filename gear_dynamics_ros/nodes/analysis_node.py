@@ -27,6 +27,7 @@ Everything else runs in the executor's thread.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -35,10 +36,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (
-    SetParametersResult,
-)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -58,20 +56,17 @@ from ..analysis.rolling import (
     StreamInfo,
     classify_motion,
 )
-from ..model.parameters import ParameterError
+from ..model.parameters import ParameterError, ParameterSpec
 from . import messages
-from .descriptors import descriptor, type_refusal
+from .diagnostics import CpuShare, diagnostic_array, make_status
 from .mcap_recording import (
     DATA_QOS,
     DEFAULT_QOS,
     IN_DATA_QOS,
     LATCHED_QOS,
-    RECORD_PARAMETERS,
     RECORD_RETRY_S,
+    RECORD_SPECS,
     McapRecording,
-    allowed_text,
-    check_value,
-    read_only_refusal,
 )
 from .mcap_recording import type_name as _type_name
 from .parameter_gate import CommandLineParameters, ParameterGate
@@ -86,16 +81,17 @@ SIM_STATUS = "sim_node: simulation"
 STREAM_RECEIVED = "mesh_displacement: stream received"
 
 
-#: node (not analysis) parameters: name -> (default, kind, unit, description, low, high, runtime)
-NODE_PARAMETERS: dict[str, tuple[Any, str, str, str, float | None, float | None, bool]] = {
-    "spectrum_rate": (2.0, "float", "Hz", "spectra published per second of wall clock", 0.1, 50.0, True),
-    "classify_rate": (1.0, "float", "Hz", "motion verdicts per second of wall clock", 0.1, 20.0, True),
-    **RECORD_PARAMETERS,
+#: analysis_node's own parameters (the analysis settings are rolling.SETTINGS)
+NODE_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("spectrum_rate", "float", "Hz", "spectra published per second of wall clock", low=0.1, high=50.0,
+                  default=2.0, runtime=True),
+    ParameterSpec("classify_rate", "float", "Hz", "motion verdicts per second of wall clock", low=0.1, high=20.0,
+                  default=1.0, runtime=True),
     # recorder_node records by default, in its own process; here recording is the one-process option
-    "record": (False, "bool", "", ("record the package's topics, the inputs and /diagnostics to MCAP in this "
-                                   "process (recorder_node does it in its own)"), None, None, True),
-}
-
+    *(dataclasses.replace(s, default=False, description=(
+        "record the package's topics, the inputs and /diagnostics to MCAP in this process (recorder_node "
+        "does it in its own)")) if s.name == "record" else s for s in RECORD_SPECS),
+)
 
 
 # ---------------------------------------------------------------------- the spectrum message
@@ -138,10 +134,6 @@ def decode_spectrum(msg: Float64MultiArray) -> tuple[list[str], np.ndarray]:
 
 
 
-def _node_allowed(name: str) -> str:
-    return allowed_text(name, NODE_PARAMETERS[name])
-
-
 def _clean(value: float) -> str:
     return repr(float(value)) if math.isfinite(value) else "nan"
 
@@ -152,87 +144,21 @@ class AnalysisNode(McapRecording, Node):
     RECORD_RETRY_NOTE = McapRecording.RECORD_RETRY_NOTE + ", the analysis goes on"
 
     def __init__(self, *, command_line: CommandLineParameters | None = None, **node_kwargs: Any) -> None:
-        floats = [s.name for s in SETTINGS if s.kind == "float"] + [
-            name for name, spec in NODE_PARAMETERS.items() if spec[1] == "float"]
-        self._gate = ParameterGate(NODE_NAME, floats, command_line, node_kwargs.get("namespace", ""))
+        self._gate = ParameterGate(NODE_NAME, [*SETTINGS, *NODE_SPECS], command_line, node_kwargs.get("namespace", ""))
         super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
-        values: dict[str, Any] = {}
-        for spec in SETTINGS:
-            default = list(spec.default) if spec.kind == "str[]" else spec.default
-            desc = descriptor(spec.name, spec.kind, spec.unit, spec.description, spec.low, spec.high, True,
-                               spec.allowed())
-            values[spec.name] = self.declare_parameter(spec.name, default, desc).value
-        settings = AnalysisSettings().replace(**values)
+        values = self._gate.declare(self)
+        settings = AnalysisSettings().replace(**{s.name: values[s.name] for s in SETTINGS})
         reason = settings.check()
         if reason:
             raise ParameterError(reason)
-        self._node: dict[str, Any] = {}
-        for name, (default, kind, unit, text, low, high, runtime) in NODE_PARAMETERS.items():
-            desc = descriptor(name, kind, unit, text, low, high, runtime, _node_allowed(name))
-            self._node[name] = self.declare_parameter(name, default, desc).value
-        for name in NODE_PARAMETERS:
-            reason = self._check_node_value(name, self._node[name])
-            if reason:
-                raise ParameterError(reason)
+        self._node: dict[str, Any] = {s.name: values[s.name] for s in NODE_SPECS}
         self._gate.refuse_unknown(self)
-
         self._analysis = RollingAnalysis(settings)
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="classify")
-        self._job: Future | None = None
-        self._closing = False
-        self._job_started = 0.0
-        self._motion: MotionReport = MotionReport("settling", settings.classify_channel, 0, settings.classify_window)
-        self._spectrum: Spectrum | None = None
-        self._sim_restarts: str | None = None
-        self._refused = 0
-        self._last_refused = "none"
-        self._skipped_classifications = 0
-        self._classify_s = 0.0
-        self._spectrum_s = 0.0
-        self._busy_s = 0.0
-        self._diag_wall, self._diag_cpu, self._diag_busy = time.monotonic(), time.process_time(), 0.0
-        self._stream_error: str | None = None
-        self._stream_seen = False
-
-        # ---- recording state (the recorder is optional: gear_dynamics_ros.recording.writer)
-        self._init_recording()
-        self._record_topics: dict[str, tuple[str, QoSProfile]] = {}
-
-        # ---- topics
-        in_data = IN_DATA_QOS
-        self._spectrum_pub = self.create_publisher(Float64MultiArray, "spectrum", DEFAULT_QOS,
-                                                   event_callbacks=QUIET_PUBLISHER)
-        self._motion_pub = self.create_publisher(String, "motion", LATCHED_QOS, event_callbacks=QUIET_PUBLISHER)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=QUIET_PUBLISHER)
-        analysed = [
-            ("mesh_displacement", Float64MultiArray, in_data, DATA_QOS, self._on_batch),
-            ("poincare", Float64MultiArray, in_data, DATA_QOS, self._on_poincare),
-            ("mesh_displacement/description", String, LATCHED_QOS, LATCHED_QOS, self._on_description),
-            ("speed", Float64, DEFAULT_QOS, DEFAULT_QOS, self._on_speed),
-            ("damping", Float64, DEFAULT_QOS, DEFAULT_QOS, self._on_damping),
-            ("/diagnostics", DiagnosticArray, QoSProfile(depth=100), DEFAULT_QOS, self._on_diagnostics),
-        ]
-        # only recorded (subscribed while recording): /clock and sim_node's optional sensor outputs
-        self._record_only = [("/clock", ClockMsg, DEFAULT_QOS, DEFAULT_QOS, None)] + [
-            (name, Float64MultiArray, in_data, DATA_QOS, None) for name in getattr(messages, "SENSOR_UNITS", {})]
-        self._subs = [self._subscribe(*entry) for entry in analysed]
-        for topic, msg_type, _, offered, _ in self._record_only:
-            self._record_topics[self.resolve_topic_name(topic)] = (_type_name(msg_type), offered)
-        self._record_topics[self._spectrum_pub.topic_name] = (_type_name(Float64MultiArray), DEFAULT_QOS)
-        self._record_topics[self._motion_pub.topic_name] = (_type_name(String), LATCHED_QOS)
-        self._classified = self.create_guard_condition(self._on_classified)
-
-        self.add_pre_set_parameters_callback(self._before_set)
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._after_set)
-
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._spectrum_timer = self.create_timer(1.0 / self._node["spectrum_rate"], self._on_spectrum_tick,
-                                                 clock=self._steady)
-        self._classify_timer = self.create_timer(1.0 / self._node["classify_rate"], self._on_classify_tick,
-                                                 clock=self._steady)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
-        self.create_timer(RECORD_RETRY_S, self._retry_recording, clock=self._steady)
+        self._init_state(settings)
+        self._init_recording()  # the recorder is optional: gear_dynamics_ros.recording.writer
+        self._make_topics()
+        self._gate.attach(self, self._check, self._apply, self._after_set)
+        self._make_timers()
         if self._node["record"]:
             self._start_recording()
         self.get_logger().info(
@@ -241,6 +167,56 @@ class AnalysisNode(McapRecording, Node):
             f"({settings.classify_window} events); recording "
             + (f"to {self._node['record_dir']}" if self._node["record"] else "off")
         )
+
+    def _init_state(self, settings: AnalysisSettings) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="classify")
+        self._job: Future | None = None
+        self._closing = False
+        self._job_started = 0.0
+        self._motion: MotionReport = MotionReport("settling", settings.classify_channel, 0, settings.classify_window)
+        self._spectrum: Spectrum | None = None
+        self._sim_restarts: str | None = None
+        self._skipped_classifications = 0
+        self._classify_s = 0.0
+        self._spectrum_s = 0.0
+        self._busy_s = 0.0  # wall seconds in callbacks (time.perf_counter)
+        self._cpu = CpuShare()
+        self._diag_wall, self._diag_busy = time.monotonic(), 0.0
+        self._stream_error: str | None = None
+        self._stream_seen = False
+
+    def _make_topics(self) -> None:
+        self._record_topics: dict[str, tuple[str, QoSProfile]] = {}
+        quiet = {"event_callbacks": QUIET_PUBLISHER}
+        self._spectrum_pub = self.create_publisher(Float64MultiArray, "spectrum", DEFAULT_QOS, **quiet)
+        self._motion_pub = self.create_publisher(String, "motion", LATCHED_QOS, **quiet)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10, **quiet)
+        analysed = [
+            ("mesh_displacement", Float64MultiArray, IN_DATA_QOS, DATA_QOS, self._on_batch),
+            ("poincare", Float64MultiArray, IN_DATA_QOS, DATA_QOS, self._on_poincare),
+            ("mesh_displacement/description", String, LATCHED_QOS, LATCHED_QOS, self._on_description),
+            ("speed", Float64, DEFAULT_QOS, DEFAULT_QOS, self._on_speed),
+            ("damping", Float64, DEFAULT_QOS, DEFAULT_QOS, self._on_damping),
+            ("/diagnostics", DiagnosticArray, QoSProfile(depth=100), DEFAULT_QOS, self._on_diagnostics),
+        ]
+        # only recorded (subscribed while recording): /clock and sim_node's optional sensor outputs
+        self._record_only = [("/clock", ClockMsg, DEFAULT_QOS, DEFAULT_QOS, None)] + [
+            (name, Float64MultiArray, IN_DATA_QOS, DATA_QOS, None) for name in messages.SENSOR_UNITS]
+        self._subs = [self._subscribe(*entry) for entry in analysed]
+        for topic, msg_type, _, offered, _ in self._record_only:
+            self._record_topics[self.resolve_topic_name(topic)] = (_type_name(msg_type), offered)
+        self._record_topics[self._spectrum_pub.topic_name] = (_type_name(Float64MultiArray), DEFAULT_QOS)
+        self._record_topics[self._motion_pub.topic_name] = (_type_name(String), LATCHED_QOS)
+        self._classified = self.create_guard_condition(self._on_classified)
+
+    def _make_timers(self) -> None:
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)  # wall time also under use_sim_time
+        self._spectrum_timer = self.create_timer(1.0 / self._node["spectrum_rate"], self._on_spectrum_tick,
+                                                 clock=self._steady)
+        self._classify_timer = self.create_timer(1.0 / self._node["classify_rate"], self._on_classify_tick,
+                                                 clock=self._steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+        self.create_timer(RECORD_RETRY_S, self._retry_recording, clock=self._steady)
 
     # ------------------------------------------------------------------ inputs
 
@@ -396,59 +372,25 @@ class AnalysisNode(McapRecording, Node):
 
     # ------------------------------------------------------------------ parameters
 
-    def _check_node_value(self, name: str, value: Any) -> str | None:
-        return check_value(name, value, NODE_PARAMETERS[name])
+    def _analysis_changes(self, params: list[Parameter]) -> dict[str, Any]:
+        return {p.name: list(p.value) if SETTINGS_BY_NAME[p.name].kind == "str[]" else p.value
+                for p in params if p.name in SETTINGS_BY_NAME}
 
-    def _validate(self, params: list[Parameter]) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
-        """(reason for refusal or None, analysis changes, node-parameter changes), without side effects."""
-        analysis: dict[str, Any] = {}
-        node: dict[str, Any] = {}
-        unknown = self._gate.unknown_refusal(self, params)
-        if unknown:
-            return unknown, {}, {}
-        for p in params:
-            name = p.name
-            if name not in SETTINGS_BY_NAME and name not in NODE_PARAMETERS:
-                continue  # rclpy's own (use_sim_time, ...)
-            if self.describe_parameter(name).read_only:
-                return read_only_refusal(name), {}, {}
-            reason = type_refusal(p, self.describe_parameter(name).type)
-            if reason:
-                return reason, {}, {}
-            if name in SETTINGS_BY_NAME:
-                analysis[name] = list(p.value) if SETTINGS_BY_NAME[name].kind == "str[]" else p.value
-            else:
-                reason = self._check_node_value(name, p.value)
-                if reason:
-                    return reason, {}, {}
-                node[name] = p.value
-        if analysis:
-            new = self._analysis.settings.replace(**analysis)
-            stream = self._analysis.stream
-            reason = new.check(stream.channels if stream else None, stream.sample_rate if stream else None)
-            if reason:
-                return reason, {}, {}
-        return None, analysis, node
+    def _check(self, params: list[Parameter]) -> str | None:
+        """The settings as a whole (the gate has checked each value): channels of the stream, window lengths."""
+        analysis = self._analysis_changes(params)
+        if not analysis:
+            return None
+        new = self._analysis.settings.replace(**analysis)
+        stream = self._analysis.stream
+        return new.check(stream.channels if stream else None, stream.sample_rate if stream else None)
 
-    def _before_set(self, params: list[Parameter]) -> list[Parameter]:
-        # runs before rclpy's own range and read-only checks, so every refusal is recorded
-        params = self._gate.before_set(self, params)[0]
-        reason = self._validate(params)[0]
-        if reason:
-            self._refused += 1
-            self._last_refused = f"parameter change {[p.name for p in params]}: {reason}"
-            self.get_logger().warn(f"refused {self._last_refused}")
-        return params
-
-    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
-        reason, analysis, node = self._validate(params)
-        if reason:
-            return SetParametersResult(successful=False, reason=reason)
+    def _apply(self, params: list[Parameter]) -> None:
+        analysis = self._analysis_changes(params)
         if analysis:
             self._analysis.configure(self._analysis.settings.replace(**analysis))
             self._restart_outputs()
-        self._node.update(node)
-        return SetParametersResult(successful=True)
+        self._node.update({p.name: p.value for p in params if p.name in self._node})
 
     def _after_set(self, params: list[Parameter]) -> None:
         names = {p.name for p in params}
@@ -468,21 +410,15 @@ class AnalysisNode(McapRecording, Node):
     # ------------------------------------------------------------------ diagnostics
 
     def _publish_diagnostics(self) -> None:
-        now, cpu = time.monotonic(), time.process_time()
-        wall = max(now - self._diag_wall, 1e-9)
-        cpu_share = (cpu - self._diag_cpu) / wall
-        busy = (self._busy_s - self._diag_busy) / wall
-        self._diag_wall, self._diag_cpu, self._diag_busy = now, cpu, self._busy_s
+        now = time.monotonic()
+        busy = (self._busy_s - self._diag_busy) / max(now - self._diag_wall, 1e-9)
+        self._diag_wall, self._diag_busy = now, self._busy_s
         statuses = [self._motion_status(), self._spectrum_status(), self._recording_status(now),
-                    self._stream_status(cpu_share, busy)]
-        array = DiagnosticArray(status=statuses)
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)  # recorded by the /diagnostics subscription, like everyone's
+                    self._stream_status(self._cpu.read(), busy)]
+        self._diag_pub.publish(diagnostic_array(self, statuses))  # recorded by the /diagnostics subscription
 
-    def _status(self, what: str, level: bytes, message: str, values: dict[str, str]) -> DiagnosticStatus:
-        return DiagnosticStatus(level=level, name=f"{self.get_name()}: {what}", message=message,
-                                hardware_id="gear_dynamics_ros",
-                                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    def _status(self, what: str, level: bytes, message: str, values: dict[str, Any]) -> DiagnosticStatus:
+        return make_status(self.get_name(), what, level, message, values)
 
     def _waiting(self) -> str | None:
         a = self._analysis
@@ -557,7 +493,7 @@ class AnalysisNode(McapRecording, Node):
             "xi": repr(info.parameters.get("xi")) if info else "n/a",
             "batches": a.batches, "poincare_events": a.events_received, "gaps": a.gaps,
             "missing_samples": a.missing_samples, "resets": a.resets, "last_reset": a.last_reset,
-            "refused_parameters": self._refused, "last_refused_parameter": self._last_refused,
+            "refused_parameters": self._gate.refused, "last_refused_parameter": self._gate.last_refused,
             "process_cpu_share": f"{cpu_share:.4f}", "callback_share": f"{busy:.4f}",
         }
         waiting = self._waiting()

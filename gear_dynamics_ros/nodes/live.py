@@ -139,15 +139,16 @@ def sim_node_overrides(params_file: Path, sets: list[str]) -> list[str]:
     rclpy would refuse ``input_speed:=3000`` as an INTEGER for a DOUBLE parameter, and would take an
     unknown key without complaint.
     """
-    from ..model.parameters import DERIVED_INPUTS, SPECS_BY_NAME, load_parameters, parse_assignment
-    from .sim_node import NODE_PARAMETERS, _ros_value, check_node_value
+    from ..model.node_parameters import NODE_PARAMETERS
+    from ..model.parameters import DERIVED_INPUTS, SPECS_BY_NAME, load_parameters, parse_assignment, refusal
+    from .parameter_gate import ros_value
 
     model: list[tuple[str, str, Any]] = []
     args: list[str] = []
     for text in sets:
         key, value = parse_assignment(text, NODE_PARAMETERS)
         if key in NODE_PARAMETERS:
-            reason = check_node_value(key, value)
+            reason = refusal(NODE_PARAMETERS[key], value)
             if reason:
                 raise ParameterError(f"--set {text!r}: {reason}")
             args += ["-p", f"{key}:={_ros_literal(value if isinstance(value, bool) else float(value))}"]
@@ -156,7 +157,7 @@ def sim_node_overrides(params_file: Path, sets: list[str]) -> list[str]:
     checked = load_parameters([params_file], [text for _, text, _ in model]).as_dict()
     for key, _, value in model:
         # input_speed: checked by load_parameters, which derived omega_m from it
-        value = float(value) if key in DERIVED_INPUTS else _ros_value(SPECS_BY_NAME[key], checked[key])
+        value = float(value) if key in DERIVED_INPUTS else ros_value(SPECS_BY_NAME[key], checked[key])
         args += ["-p", f"{key}:={_ros_literal(value)}"]
     return args
 

@@ -21,6 +21,8 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ..model.parameters import ParameterSpec
+
 #: what sim_node offers (its README): the QoS written as offered_qos_profiles
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -47,6 +49,21 @@ RECORD_PARAMETERS: dict[str, tuple[Any, str, str, str, float | None, float | Non
     "record_compression": ("zstd", "str", "", "chunk compression of the MCAP files: 'zstd' or 'none'",
                            None, None, False),
 }
+
+
+#: the recording parameters of recorder_node and analysis_node
+RECORD_SPECS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("record", "bool", "", "record the package's topics, the inputs and /diagnostics to MCAP",
+                  default=True, runtime=True),
+    ParameterSpec("record_dir", "str", "", "directory of the MCAP files (created if missing)", low=1,
+                  default="./recordings", allowed_text="a directory path"),
+    ParameterSpec("record_split_size_mb", "float", "MB", "start a new file after this many MB (10^6 bytes); 0 = never",
+                  low=0.0, high=1e6, default=0.0),
+    ParameterSpec("record_split_duration_s", "float", "s", "start a new file after this much wall time; 0 = never",
+                  low=0.0, high=1e6, default=0.0),
+    ParameterSpec("record_compression", "str", "", "chunk compression of the MCAP files: 'zstd' or 'none'",
+                  choices=COMPRESSIONS, default="zstd"),
+)
 
 
 def type_name(msg_type: type) -> str:

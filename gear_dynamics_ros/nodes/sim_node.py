@@ -33,6 +33,7 @@ refused_inputs, last_refused_input, restarts, last_divergence.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -40,11 +41,7 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -53,7 +50,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from ..model.node_parameters import NODE_PARAMETERS, sim_node_float_names
+from ..model.node_parameters import NODE_PARAMETERS, SIM_NODE_PARAMETERS
 from ..model.parameters import (
     PARAMETER_SPECS,
     SPECS_BY_NAME,
@@ -69,8 +66,9 @@ from ..sensor.accelerometer import AccelerometerSpec
 from ..sensor.chain import SensorChain
 from ..solver.stepper import MeshStepper
 from . import messages
-from .descriptors import descriptor, type_refusal
-from .parameter_gate import CommandLineParameters, ParameterGate
+from .diagnostics import CpuShare, diagnostic_array, make_status
+from .parameter_gate import CommandLineParameters, ParameterGate, spec_descriptor
+from .realtime import RealtimeSchedule
 from .spin import QUIET_PUBLISHER, run_until_signal
 
 NODE_NAME = "sim_node"
@@ -86,77 +84,66 @@ MAX_BATCH_FACTOR = 4
 DIAGNOSTICS_PERIOD_S = 1.0
 
 
-def check_node_value(name: str, value: Any) -> str | None:
-    """Why a node parameter's value is refused (None if it is allowed)."""
-    default, unit, _, low, high, _ = NODE_PARAMETERS[name]
-    if isinstance(default, bool):
-        return None if isinstance(value, bool) else f"{name} = {value!r}: allowed: true or false"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        return f"{name} = {value!r}: allowed: a finite float in [{low:g}, {high:g}] {unit}"
-    if not low <= value <= high:
-        return f"{name} = {value!r} {unit}: out of range; allowed: [{low:g}, {high:g}] {unit}"
-    return None
-
-
-def _spec_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    low = 0.0 if spec.positive and spec.low is None else spec.low
-    return descriptor(spec.name, spec.kind, spec.unit, spec.description, low, spec.high,
-                       spec.name in RUNTIME_MODEL, spec.allowed())
-
-
-def _ros_value(spec: ParameterSpec, value: Any) -> Any:
-    """A preset value in the type the ROS parameter is declared with."""
-    if spec.kind == "float":
-        return float(value)
-    if spec.kind == "float[]":
-        return [float(v) for v in value]
-    if spec.kind == "int[]":
-        return [int(v) for v in value]
-    return value
-
-
 def _stamp(seconds: float) -> Time:
     sec = math.floor(seconds)
     return Time(sec=int(sec), nanosec=min(round((seconds - sec) * 1e9), 999_999_999))
+
+
+def _model_specs() -> list[ParameterSpec]:
+    """The model's specs as sim_node declares them (those of RUNTIME_MODEL may change while it runs)."""
+    return [dataclasses.replace(s, runtime=s.name in RUNTIME_MODEL) for s in PARAMETER_SPECS]
 
 
 class SimNode(Node):
     """Streams the simulated mesh displacements at the wall clock's pace (or as fast as possible)."""
 
     def __init__(self, *, command_line: CommandLineParameters | None = None, **node_kwargs: Any) -> None:
-        self._gate = ParameterGate(NODE_NAME, sim_node_float_names(), command_line, node_kwargs.get("namespace", ""))
+        self._gate = ParameterGate(NODE_NAME, [*_model_specs(), *SIM_NODE_PARAMETERS], command_line,
+                                   node_kwargs.get("namespace", ""), extra_floats=["input_speed"])
+        self._gate.log_note = "; the simulation continues unchanged"
         super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
         preset = read_parameter_file(default_preset_path("paper"))
-        values: dict[str, Any] = {}
-        for spec in PARAMETER_SPECS:
-            default = _ros_value(spec, preset[spec.name])
-            if isinstance(default, list) and not default:  # an empty list has no type of its own
-                default = Parameter.Type.DOUBLE_ARRAY if spec.kind == "float[]" else Parameter.Type.INTEGER_ARRAY
-            value = self.declare_parameter(spec.name, default, _spec_descriptor(spec)).value
-            values[spec.name] = [] if value is None else value
-        self._params: GearTrainParameters = validate(values)
-        self._node = {}
-        for name, (default, unit, text, low, high, runtime) in NODE_PARAMETERS.items():
-            kind = "bool" if isinstance(default, bool) else "float"
-            allowed = "true or false" if kind == "bool" else f"a float in [{low:g}, {high:g}]"
-            desc = descriptor(name, kind, unit, text, low, high, runtime, allowed)
-            self._node[name] = self.declare_parameter(name, default, desc).value
-        for name in ("batch_rate", "speed_ramp_limit", "max_backlog"):
-            reason = check_node_value(name, self._node[name])
-            if reason:
-                raise ParameterError(reason)
-        self._gate.refuse_unknown(self)
-
+        values = self._gate.declare(self, defaults={s.name: preset[s.name] for s in PARAMETER_SPECS})
+        self._params: GearTrainParameters = validate({s.name: values[s.name] for s in PARAMETER_SPECS})
+        self._node = {s.name: values[s.name] for s in SIM_NODE_PARAMETERS}
         self._stepper = MeshStepper(self._params)
+        self._declare_input_speed()
+        self._gate.refuse_unknown(self)
+        self._rate = self._stepper.sample_rate
+        self._realtime = bool(self._node["realtime"])
+        self._nominal = max(1, round(self._rate / self._node["batch_rate"]))
+        self._schedule = RealtimeSchedule(self._rate, self._nominal, self._node["max_backlog"], MAX_BATCH_FACTOR)
+        self._run_transient()
+        self._init_counters()
+        self._make_publishers()
+        self._sensor = self._make_sensor()
+        self.create_subscription(Float64, "speed", self._on_speed, 10)
+        self.create_subscription(Float64, "damping", self._on_damping, 10)
+        self._gate.attach(self, self._check, self._apply, self._after_set,
+                          on_refuse=lambda text: self._event("refused", DiagnosticStatus.WARN, "refused " + text))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / self._node["batch_rate"] if self._realtime else 0.0, self._on_batch, clock=steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
+        self._publish_description()
+        st = self._stepper
+        self.get_logger().info(
+            f"simulating at {self._rate:g} samples/s, {self._nominal} per batch, "
+            f"{'real time' if self._realtime else 'as fast as possible (publishing /clock)'}; "
+            f"xi = {st.xi:g}, omega_m = {st.omega_m:g} (input speed {st.input_speed:.6g} rad/s), "
+            f"backlash = {st.backlash:g}")
+
+    # ------------------------------------------------------------------ start-up
+
+    def _declare_input_speed(self) -> None:
+        """input_speed: omega_m in rad/s of sun 1, with the range the train gives; a file's value wins."""
         train = self._stepper.train
-        omega_spec = SPECS_BY_NAME["omega_m"]
-        low, high = train.input_speed(omega_spec.low), train.input_speed(omega_spec.high)
-        speed_desc = descriptor(
-            "input_speed", "float", "rad/s", "angular speed of sun 1; the same value as omega_m (set either)",
-            low, high, True, f"a finite speed in [{low:.6g}, {high:.6g}] rad/s",
-        )
+        omega = SPECS_BY_NAME["omega_m"]
+        low, high = train.input_speed(omega.low), train.input_speed(omega.high)
+        spec = ParameterSpec("input_speed", "float", "rad/s",
+                             "angular speed of sun 1; the same value as omega_m (set either)", low=low, high=high,
+                             runtime=True, allowed_text=f"a finite speed in [{low:.6g}, {high:.6g}] rad/s")
         derived = train.input_speed(self._params.omega_m)
-        speed = self.declare_parameter("input_speed", derived, speed_desc).value
+        speed = self.declare_parameter("input_speed", derived, spec_descriptor(spec)).value
         if not math.isclose(speed, derived, rel_tol=1e-9):  # the parameter file gave input_speed: it wins
             reason = self._check_speed(speed)
             if reason:
@@ -166,82 +153,54 @@ class SimNode(Node):
             self.set_parameters([Parameter("omega_m", Parameter.Type.DOUBLE, self._params.omega_m)])
         self._speed_target = self._stepper.input_speed
 
-        self._rate = self._stepper.sample_rate
-        self._realtime = bool(self._node["realtime"])
-        self._nominal = max(1, round(self._rate / self._node["batch_rate"]))
-        # transient (MODEL.md): integrated, not published
+    def _run_transient(self) -> None:
+        """The transient (MODEL.md): integrated, not published."""
         transient = self._stepper.advance_periods(self._params.transient_periods)
         if transient.diverged:
             self.get_logger().error("the state diverged during the transient; restarting from the initial state")
             self._stepper.restart()
 
-        # ---- status counters (wall-clock seconds from time.monotonic)
-        self._t0: float | None = None  # wall time of the realtime schedule's origin
-        self._index0 = 0  # sample index due at _t0
-        self._dropped_samples = 0
-        self._skips = 0
-        self._late_batches = 0
+    def _init_counters(self) -> None:
         self._batches = 0
         self._restarts = 0
         self._last_divergence = "none"
-        self._refused = 0
-        self._last_refused = "none"
         self._events: dict[str, tuple[bytes, str, int]] = {}  # kind -> (level, last text, count) since last report
-        self._busy_s = 0.0
+        self._busy_s = 0.0  # wall seconds spent integrating and publishing (time.perf_counter)
         self._last_warn = -math.inf
-        self._diag_wall = time.monotonic()
-        self._diag_cpu = time.process_time()
-        self._diag_busy = 0.0
+        self._cpu = CpuShare()
+        self._diag_wall, self._diag_busy = time.monotonic(), 0.0
         self._diag_index = int(self._stepper.sample_index[0])
-        self._syncing = False
 
-        # ---- topics
-        data_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    def _make_publishers(self) -> None:
+        quiet = {"event_callbacks": QUIET_PUBLISHER}
+        self._data_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._samples_pub = self.create_publisher(Float64MultiArray, "mesh_displacement", data_qos,
-                                                  event_callbacks=QUIET_PUBLISHER)
-        self._poincare_pub = self.create_publisher(Float64MultiArray, "poincare", data_qos,
-                                                   event_callbacks=QUIET_PUBLISHER)
-        self._description_pub = self.create_publisher(String, "mesh_displacement/description", latched,
-                                                      event_callbacks=QUIET_PUBLISHER)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=QUIET_PUBLISHER)
-        self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10,
-                                                                            event_callbacks=QUIET_PUBLISHER)
-        self._sensor = None
-        self._sensor_pubs: dict = {}  # name -> publisher, with the sensor outputs
-        if self._node["sensor_outputs"]:
-            spec = AccelerometerSpec(
-                angle=self._node["accelerometer_angle"], path_width=self._node["accelerometer_path_width"],
-                resonance_hz=self._node["accelerometer_resonance_hz"],
-                resonance_damping=self._node["accelerometer_damping"],
-                modal_mass=self._node["accelerometer_modal_mass"],
-                antialias_hz=self._node["accelerometer_antialias_hz"], snr_db=self._node["accelerometer_snr_db"])
-            try:
-                self._sensor = SensorChain(self._stepper, spec)
-            except ValueError as err:
-                raise ParameterError(str(err)) from None
-            self._sensor_pubs = {name: self.create_publisher(Float64MultiArray, name, data_qos,
-                                                             event_callbacks=QUIET_PUBLISHER)
-                                 for name in messages.SENSOR_UNITS}
-        self.create_subscription(Float64, "speed", self._on_speed, 10)
-        self.create_subscription(Float64, "damping", self._on_damping, 10)
+        self._samples_pub = self.create_publisher(Float64MultiArray, "mesh_displacement", self._data_qos, **quiet)
+        self._poincare_pub = self.create_publisher(Float64MultiArray, "poincare", self._data_qos, **quiet)
+        self._description_pub = self.create_publisher(String, "mesh_displacement/description", latched, **quiet)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10, **quiet)
+        self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10, **quiet)
 
-        self.add_pre_set_parameters_callback(self._before_set)
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._after_set)
-
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        period = 1.0 / self._node["batch_rate"] if self._realtime else 0.0
-        self.create_timer(period, self._on_batch, clock=steady)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
-        self._publish_description()
-        self.get_logger().info(
-            f"simulating at {self._rate:g} samples/s, {self._nominal} per batch, "
-            f"{'real time' if self._realtime else 'as fast as possible (publishing /clock)'}; "
-            f"xi = {self._stepper.xi:g}, omega_m = {self._stepper.omega_m:g} "
-            f"(input speed {self._stepper.input_speed:.6g} rad/s), backlash = {self._stepper.backlash:g}"
-        )
+    def _make_sensor(self) -> SensorChain | None:
+        """The virtual sensor chain and its publishers (``sensor_outputs``), else None."""
+        self._sensor_pubs: dict = {}  # name -> publisher
+        if not self._node["sensor_outputs"]:
+            return None
+        n = self._node
+        spec = AccelerometerSpec(
+            angle=n["accelerometer_angle"], path_width=n["accelerometer_path_width"],
+            resonance_hz=n["accelerometer_resonance_hz"], resonance_damping=n["accelerometer_damping"],
+            modal_mass=n["accelerometer_modal_mass"], antialias_hz=n["accelerometer_antialias_hz"],
+            snr_db=n["accelerometer_snr_db"])
+        try:
+            sensor = SensorChain(self._stepper, spec)
+        except ValueError as err:
+            raise ParameterError(str(err)) from None
+        self._sensor_pubs = {name: self.create_publisher(Float64MultiArray, name, self._data_qos,
+                                                         event_callbacks=QUIET_PUBLISHER)
+                             for name in messages.SENSOR_UNITS}
+        return sensor
 
     # ------------------------------------------------------------------ batches
 
@@ -250,26 +209,9 @@ class SimNode(Node):
         st = self._stepper
         index = int(st.sample_index[0])
         if self._realtime:
-            now = time.monotonic()
-            if self._t0 is None:
-                self._t0, self._index0 = now, index
-            due = self._index0 + int((now - self._t0) * self._rate) - index
-            if due > self._node["max_backlog"] * self._rate:
-                drop = due - self._nominal
-                self._index0 -= drop  # the schedule skips ahead; simulated time stays contiguous
-                self._dropped_samples += drop
-                self._skips += 1
-                text = (f"cannot keep up: {due / self._rate:.3f} s behind the wall clock "
-                        f"(max_backlog {self._node['max_backlog']:g} s); skipping ahead, dropped {drop} samples "
-                        f"({self._dropped_samples} in all)")
-                self._event("backlog", DiagnosticStatus.WARN, text)
-                if now - self._last_warn > 1.0:
-                    self.get_logger().warn(text)
-                    self._last_warn = now
-                due = self._nominal
-            if due > 2 * self._nominal:
-                self._late_batches += 1
-            n = min(due, MAX_BATCH_FACTOR * self._nominal)
+            n, dropped = self._schedule.next_batch(time.monotonic(), index)
+            if dropped:
+                self._report_skip(dropped)
             if n <= 0:
                 return
         else:
@@ -305,6 +247,17 @@ class SimNode(Node):
             self._restarts += 1
         self._busy_s += time.perf_counter() - start
 
+    def _report_skip(self, dropped: int) -> None:
+        sch = self._schedule
+        text = (f"cannot keep up: {(dropped + self._nominal) / self._rate:.3f} s behind the wall clock "
+                f"(max_backlog {sch.max_backlog_s:g} s); skipping ahead, dropped {dropped} samples "
+                f"({sch.dropped_samples} in all)")
+        self._event("backlog", DiagnosticStatus.WARN, text)
+        now = time.monotonic()
+        if now - self._last_warn > 1.0:
+            self.get_logger().warn(text)
+            self._last_warn = now
+
     def _publish_sensor(self, block, keep: int) -> None:
         """The physical outputs of the batch's first ``keep`` samples (same sample times as the stream)."""
         if keep < len(block):
@@ -335,10 +288,7 @@ class SimNode(Node):
         return input_speed_refusal(value, self._stepper.train.input_speed(1.0))
 
     def _refuse(self, source: str, reason: str) -> None:
-        self._refused += 1
-        self._last_refused = f"{source}: {reason}"
-        self._event("refused", DiagnosticStatus.WARN, "refused " + self._last_refused)
-        self.get_logger().warn(f"refused {self._last_refused}; the simulation continues unchanged")
+        self._gate.refuse(source, reason)
 
     def _event(self, kind: str, level: bytes, text: str) -> None:
         """Something the next diagnostics message must report (its level and last text)."""
@@ -367,33 +317,22 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ parameters
 
-    def _validate(self, params: list[Parameter]) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
-        """(reason for refusal or None, model changes, node-parameter changes), without side effects."""
+    def _changes(self, params: list[Parameter]) -> tuple[str | None, dict[str, Any], dict[str, Any]]:
+        """(reason for refusal or None, model changes, node-parameter changes), without side effects; the gate
+        has checked names, types, ranges and read-only already."""
         model: dict[str, Any] = {}
         node: dict[str, Any] = {}
         speed = None
         for p in params:
-            name = p.name
-            if name in SPECS_BY_NAME or name in NODE_PARAMETERS or name == "input_speed":
-                if self.has_parameter(name) and self.describe_parameter(name).read_only:
-                    reason = (f"{name} is read-only at runtime (it fixes the model's matrices, the stream layout "
-                              "or the scheduling); restart the node with the new value")
-                    return reason, {}, {}
-                reason = type_refusal(p, self.describe_parameter(name).type)
-                if reason:
-                    return reason, {}, {}
-            if name == "input_speed":
+            if p.name == "input_speed":
                 reason = self._check_speed(p.value)
                 if reason:
                     return reason, {}, {}
                 speed = float(p.value)
-            elif name in RUNTIME_MODEL:
-                model[name] = p.value
-            elif name in NODE_PARAMETERS:
-                reason = check_node_value(name, p.value)
-                if reason:
-                    return reason, {}, {}
-                node[name] = float(p.value)
+            elif p.name in RUNTIME_MODEL:
+                model[p.name] = p.value
+            elif p.name in NODE_PARAMETERS:
+                node[p.name] = p.value
         if speed is not None:
             omega = self._stepper.train.omega_from_input_speed(speed)
             if "omega_m" in model and not math.isclose(omega, model["omega_m"], rel_tol=1e-9):
@@ -408,27 +347,15 @@ class SimNode(Node):
                 return str(err), {}, {}
         return None, model, node
 
-    def _before_set(self, params: list[Parameter]) -> list[Parameter]:
-        # runs before rclpy's own range and read-only checks, so every refusal is recorded
-        params, unknown = self._gate.before_set(self, params)
-        if not self._syncing:
-            reason = unknown or self._validate(params)[0]
-            if reason:
-                self._refuse(f"parameter change {[p.name for p in params]}", reason)
-        return params
+    def _check(self, params: list[Parameter]) -> str | None:
+        return self._changes(params)[0]
 
-    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
-        if self._syncing:
-            return SetParametersResult(successful=True)
-        unknown = self._gate.unknown_refusal(self, params)
-        if unknown:
-            return SetParametersResult(successful=False, reason=unknown)
-        reason, model, node = self._validate(params)
-        if reason:
-            return SetParametersResult(successful=False, reason=reason)
+    def _apply(self, params: list[Parameter]) -> None:
+        _, model, node = self._changes(params)
         self._node.update(node)
+        self._schedule.max_backlog_s = self._node["max_backlog"]
         if not model:
-            return SetParametersResult(successful=True)
+            return
         st = self._stepper
         new = self._params.replace(**model)
         if any(k in model and getattr(new, k) != getattr(self._params, k) for k in REBUILD_MODEL):
@@ -446,7 +373,6 @@ class SimNode(Node):
             if self._node["speed_ramp_limit"] == 0.0:
                 self._stepper.omega_m = new.omega_m
         self._params = new
-        return SetParametersResult(successful=True)
 
     def _rebuild(self, params: GearTrainParameters) -> None:
         """A new load needs a new stepper; it continues from the old one's state."""
@@ -460,8 +386,7 @@ class SimNode(Node):
                                f"(severity {params.fault_severity:g}): stepper rebuilt, state kept")
 
     def _after_set(self, params: list[Parameter]) -> None:
-        if self._syncing:
-            return
+        """Keep omega_m and input_speed, two views of one value, in step; describe the new operating point."""
         names = {p.name for p in params}
         sync = None
         if "omega_m" in names and "input_speed" not in names:
@@ -469,11 +394,8 @@ class SimNode(Node):
         elif "input_speed" in names and "omega_m" not in names:
             sync = Parameter("omega_m", Parameter.Type.DOUBLE, self._params.omega_m)
         if sync is not None:
-            self._syncing = True
-            try:
+            with self._gate.syncing():
                 self.set_parameters([sync])
-            finally:
-                self._syncing = False
         if names & (set(RUNTIME_MODEL) | {"input_speed"}):
             self._publish_description()
 
@@ -498,73 +420,57 @@ class SimNode(Node):
         self._description_pub.publish(messages.pack_description(doc))
 
     def _publish_diagnostics(self) -> None:
-        st = self._stepper
-        now, cpu = time.monotonic(), time.process_time()
+        events, self._events = self._events, {}
+        statuses = [self._simulation_status(events)]
+        condition = self._condition_status()
+        if condition is not None:
+            statuses.append(condition)
+        self._diag_pub.publish(diagnostic_array(self, statuses))
+
+    def _simulation_status(self, events: dict[str, tuple[bytes, str, int]]) -> DiagnosticStatus:
+        """The 'sim_node: simulation' status since the last report: its rates, counters and operating point."""
+        st, sch = self._stepper, self._schedule
+        now = time.monotonic()
         index = int(st.sample_index[0])
         wall = max(now - self._diag_wall, 1e-9)
         rtf = (index - self._diag_index) / self._rate / wall
         busy = (self._busy_s - self._diag_busy) / wall
-        cpu_share = (cpu - self._diag_cpu) / wall
-        self._diag_wall, self._diag_cpu, self._diag_busy, self._diag_index = now, cpu, self._busy_s, index
-        if self._realtime and self._t0 is not None:
-            behind = str(max(0, self._index0 + int((now - self._t0) * self._rate) - index))
-        else:
-            behind = "n/a (realtime: false)"
-        events, self._events = self._events, {}
+        self._diag_wall, self._diag_busy, self._diag_index = now, self._busy_s, index
+        behind = sch.behind(now, index) if self._realtime else None
         level = max([lvl for lvl, _, _ in events.values()], default=DiagnosticStatus.OK)
-        if events:
-            message = "; ".join(text + (f" ({n} times)" if n > 1 else "") for _, text, n in events.values())
-        else:
-            message = f"running, real-time factor {rtf:.2f}"
+        message = ("; ".join(text + (f" ({n} times)" if n > 1 else "") for _, text, n in events.values())
+                   if events else f"running, real-time factor {rtf:.2f}")
         values = {
-            "real_time_factor": f"{rtf:.4f}",
-            "compute_share": f"{busy:.4f}",
-            "process_cpu_share": f"{cpu_share:.4f}",
-            "realtime": str(self._realtime).lower(),
+            "real_time_factor": f"{rtf:.4f}", "compute_share": f"{busy:.4f}",
+            "process_cpu_share": f"{self._cpu.read():.4f}", "realtime": str(self._realtime).lower(),
             "simulated_time_s": repr(float(st.seconds(index * st.dtau_sample))),
-            "samples_behind": behind,
-            "batches": str(self._batches),
-            "late_batches": str(self._late_batches),
-            "skips": str(self._skips),
-            "dropped_samples": str(self._dropped_samples),
-            "xi": repr(st.xi),
-            "omega_m": repr(st.omega_m),
-            "input_speed_rad_s": repr(st.input_speed),
-            "input_speed_target_rad_s": repr(self._speed_target),
-            "backlash": repr(st.backlash),
-            "torque_in_N_m": repr(self._params.torque_in),
-            "integrator_step_tau": repr(st.step),
-            "integrator_step_s": repr(float(st.seconds(st.step))),
-            "sample_rate_hz": repr(st.sample_rate),
-            "refused_inputs": str(self._refused),
-            "last_refused_input": self._last_refused,
-            "restarts": str(self._restarts),
+            "samples_behind": str(behind) if behind is not None else "n/a (realtime: false)",
+            "batches": self._batches, "late_batches": sch.late_batches, "skips": sch.skips,
+            "dropped_samples": sch.dropped_samples, "xi": repr(st.xi), "omega_m": repr(st.omega_m),
+            "input_speed_rad_s": repr(st.input_speed), "input_speed_target_rad_s": repr(self._speed_target),
+            "backlash": repr(st.backlash), "torque_in_N_m": repr(self._params.torque_in),
+            "integrator_step_tau": repr(st.step), "integrator_step_s": repr(float(st.seconds(st.step))),
+            "sample_rate_hz": repr(st.sample_rate), "refused_inputs": self._gate.refused,
+            "last_refused_input": self._gate.last_refused, "restarts": self._restarts,
             "last_divergence": self._last_divergence,
             # sample k is due at monotonic time origin + (k - origin_sample) / rate (CLOCK_MONOTONIC is
             # machine-wide, so a consumer on this machine can measure its end-to-end latency)
-            "schedule_origin_monotonic_s": repr(self._t0) if self._t0 is not None else "n/a",
-            "schedule_origin_sample": str(self._index0),
+            "schedule_origin_monotonic_s": repr(sch.origin_s) if sch.origin_s is not None else "n/a",
+            "schedule_origin_sample": sch.origin_sample,
         }
-        status = DiagnosticStatus(
-            level=level, name=f"{self.get_name()}: simulation", message=message,
-            hardware_id="gear_dynamics_ros", values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
-        statuses = [status]
+        return make_status(self.get_name(), "simulation", level, message, values)
+
+    def _condition_status(self) -> DiagnosticStatus | None:
+        """The stage-1 accelerometer's condition indicators over the last second, with the fault in force."""
         indicators = self._sensor.indicators() if self._sensor is not None else None
-        if indicators is not None:
-            statuses.append(DiagnosticStatus(
-                level=DiagnosticStatus.OK, name=f"{self.get_name()}: condition",
-                message=f"stage-1 accelerometer over the last second: rms {indicators['rms']:.4g} m/s^2, "
-                        f"kurtosis {indicators['kurtosis']:.3g}",
-                hardware_id="gear_dynamics_ros",
-                values=[KeyValue(key=k, value=repr(float(v))) for k, v in indicators.items()]
-                + [KeyValue(key="fault_gear", value=self._params.fault_gear),
-                   KeyValue(key="fault_severity", value=repr(self._stepper.fault_severity)),
-                   KeyValue(key="wear_level", value=repr(self._stepper.wear_level))],
-            ))
-        array = DiagnosticArray(status=statuses)
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+        if indicators is None:
+            return None
+        values = {k: repr(float(v)) for k, v in indicators.items()}
+        values.update(fault_gear=self._params.fault_gear, fault_severity=repr(self._stepper.fault_severity),
+                      wear_level=repr(self._stepper.wear_level))
+        message = (f"stage-1 accelerometer over the last second: rms {indicators['rms']:.4g} m/s^2, "
+                   f"kurtosis {indicators['kurtosis']:.3g}")
+        return make_status(self.get_name(), "condition", DiagnosticStatus.OK, message, values)
 
     def close(self) -> None:
         """Before the node goes (after SIGINT or SIGTERM): give the reliable subscribers up to CLOSE_ACK_S to
@@ -580,6 +486,7 @@ class SimNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT or SIGTERM (or an external shutdown); returns the exit status."""
     return run_until_signal(SimNode, NODE_NAME, args)
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -98,6 +98,7 @@ class Probe:
                 if status.name.startswith("sim_node"):
                     d = {kv.key: kv.value for kv in status.values}
                     d["level"], d["message"], d["_wall"] = status.level, status.message, time.monotonic()
+                    d["_name"] = status.name
                     self.diagnostics.append(d)
 
         node = self.node
@@ -150,8 +151,11 @@ class Probe:
 
     def wait_diagnostics(self, predicate: Callable[[dict[str, str]], bool], sim: SimProcess, what: str,
                          timeout: float = 15.0) -> dict[str, str]:
+        """The first 'sim_node: simulation' status from now on that satisfies predicate (the 'condition' status
+        that comes with it has other keys)."""
         start = len(self.diagnostics)
-        return self.spin_until(lambda: next((d for d in self.diagnostics[start:] if predicate(d)), None),
+        return self.spin_until(lambda: next((d for d in self.diagnostics[start:]
+                                             if d["_name"].endswith(": simulation") and predicate(d)), None),
                                timeout, what, sim)
 
     def sample_count(self) -> int:
