@@ -8,6 +8,11 @@ offered QoS)), ``self._record_only`` and ``self._subscribe`` (the subscriptions
 made only while recording), ``self._status`` (a DiagnosticStatus named after the
 node), ``self._input_gaps()`` ((gaps, missing samples) of mesh_displacement) and
 calls ``self._record(topic, data, info)`` from its raw callbacks.
+
+Every file stands alone: the last message of each latched (transient-local) topic is kept
+here also while nothing records, and a new recorder (``record`` switched on again, a retry
+after the directory could not be used) starts its first file with it, as McapRecorder
+starts each later file.
 """
 
 from __future__ import annotations
@@ -159,6 +164,7 @@ class McapRecording:
         self._record_reported: str | None = None  # last error logged (each distinct one once)
         self._record_bytes_mark = (time.monotonic(), 0)
         self._record_subs: list[Any] = []
+        self._record_latched: dict[str, tuple[bytes, int]] = {}  # latched topic -> (CDR bytes, publish time)
 
     def _start_recording(self) -> None:
         try:
@@ -174,6 +180,8 @@ class McapRecording:
             )
             for topic, (type_name, qos) in self._record_topics.items():
                 recorder.add_topic(topic, type_name, qos=qos)
+            for topic, (data, publish_ns) in self._record_latched.items():
+                recorder.hold_latched(topic, data, publish_ns)  # state that came while no recorder ran
         except Exception as err:  # noqa: BLE001 - unwritable directory, disk full: report, retry, analysis goes on
             self._set_record_error(DiagnosticStatus.ERROR, f"cannot record to {n['record_dir']!r}: {err}")
             return
@@ -189,11 +197,14 @@ class McapRecording:
             self._set_record_error(DiagnosticStatus.ERROR, recorder.last_error or "recorder not healthy")
 
     def _record(self, topic: str, data: bytes, info: dict) -> None:
+        log_ns = info.get("received_timestamp") or time.time_ns()
+        pub_ns = info.get("source_timestamp") or log_ns
+        entry = self._record_topics.get(topic)
+        if entry is not None and getattr(entry[1], "durability", None) == DurabilityPolicy.TRANSIENT_LOCAL:
+            self._record_latched[topic] = (data, pub_ns)
         writer = self._writer
         if writer is None:
             return
-        log_ns = info.get("received_timestamp") or time.time_ns()
-        pub_ns = info.get("source_timestamp") or log_ns
         if not writer.put(topic, data, log_ns, pub_ns) and self._record_level == DiagnosticStatus.OK:
             self._set_record_error(DiagnosticStatus.WARN, f"the disk does not keep up: more than "
                                    f"{RECORD_BACKLOG_BYTES / 1e6:.0f} MB waiting, messages dropped")

@@ -46,6 +46,7 @@ from mcap.records import (
 
 from .errors import RecordingError
 from .schemas import MESSAGE_ENCODING, message_class
+from .writer import LATCHED_COPIES
 
 LOGGER = logging.getLogger("gear_dynamics_ros.recording")
 MAGIC = b"\x89MCAP0\r\n"
@@ -120,6 +121,8 @@ class ReadReport:
     messages: int = 0
     chunks: int = 0
     problems: list[str] = field(default_factory=list)
+    #: messages that repeat latched state at the start of a split file (counted in messages when read)
+    latched_copies: int = 0
 
     @property
     def unreadable_bytes(self) -> int:
@@ -234,23 +237,41 @@ class McapRecording:
                         report.problems.append("the footer is not followed by the closing magic")
                     return
 
-    def iter_raw(self, topics: Iterable[str] | None = None,
-                 report: ReadReport | None = None) -> Iterator[tuple[ChannelInfo, Message]]:
-        """(channel, message record) of every readable message, in file order; topics: only these."""
+    def iter_raw(self, topics: Iterable[str] | None = None, report: ReadReport | None = None,
+                 latched_copies: bool = True) -> Iterator[tuple[ChannelInfo, Message]]:
+        """(channel, message record) of every readable message, in file order; topics: only these.
+
+        latched_copies=False leaves out the copies of latched messages that a split file
+        starts with (its ``gear_dynamics_ros.latched_copies`` Metadata record names them):
+        for reading the files of one recording one after another, each message once.
+        """
         wanted = _topic_filter(topics)
         report = report if report is not None else ReadReport(str(self.path))
         schemas: dict[int, Schema] = {}
         channels: dict[int, ChannelInfo] = {}
         unknown: dict[int, int] = {}
+        copies: dict[str, int] = {}  # topic -> sequence number of its copy, until the copy is seen
         for record in self.records(report):
             if isinstance(record, Message):
                 info = channels.get(record.channel_id)
                 if info is None:
                     unknown[record.channel_id] = unknown.get(record.channel_id, 0) + 1
                     continue
+                # a copy is the first message of its topic in the file
+                if copies and copies.pop(info.topic, None) == record.sequence:
+                    report.latched_copies += 1
+                    if not latched_copies:
+                        continue
                 if wanted is None or info.topic in wanted:
                     report.messages += 1
                     yield info, record
+            elif isinstance(record, Metadata) and record.name == LATCHED_COPIES:
+                for topic, sequence in record.metadata.items():
+                    try:
+                        copies[topic] = int(sequence)
+                    except ValueError:
+                        report.problems.append(f"{LATCHED_COPIES} metadata: sequence {sequence!r} of {topic!r} "
+                                               "is not a number; ignored")
             elif isinstance(record, Schema):
                 schemas[record.id] = record
             elif isinstance(record, Channel) and record.id not in channels:
@@ -258,13 +279,14 @@ class McapRecording:
         for channel_id, count in unknown.items():
             report.problems.append(f"{count} messages on channel id {channel_id}, which has no Channel record")
 
-    def messages(self, topics: Iterable[str] | None = None,
-                 report: ReadReport | None = None) -> Iterator[RecordedMessage]:
-        """Decoded messages (rclpy objects) in file order; RecordingError for a type that cannot be decoded."""
+    def messages(self, topics: Iterable[str] | None = None, report: ReadReport | None = None,
+                 latched_copies: bool = True) -> Iterator[RecordedMessage]:
+        """Decoded messages (rclpy objects) in file order; RecordingError for a type that cannot be decoded.
+        latched_copies: as for :meth:`iter_raw`."""
         from rclpy.serialization import deserialize_message
 
         classes: dict[int, type] = {}
-        for info, record in self.iter_raw(topics, report):
+        for info, record in self.iter_raw(topics, report, latched_copies):
             cls = classes.get(info.id)
             if cls is None:
                 cls = classes[info.id] = message_type(info, self.path)
@@ -383,17 +405,19 @@ def message_type(info: ChannelInfo, path: str | os.PathLike[str] | None = None) 
 
 
 def read_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = None,
-                  report: ReadReport | None = None) -> Iterator[RecordedMessage]:
+                  report: ReadReport | None = None, *, latched_copies: bool = True) -> Iterator[RecordedMessage]:
     """Yield (topic, type_name, log_time_ns, publish_time_ns, message) for every readable message.
 
     Works on finalised and on truncated files; at the end, if anything could not be read,
     logs a warning with the number of unreadable bytes (and fills report, if given).
+    latched_copies=False: without the copies of latched messages a split file starts
+    with (read the first file with them, the later ones without, to get each message once).
     Raises RecordingError for a missing, empty or non-MCAP file and for messages that
     cannot be decoded (type not installed, not cdr).
     """
     recording = McapRecording(path)
     report = report if report is not None else ReadReport(str(path))
-    yield from recording.messages(topics, report)
+    yield from recording.messages(topics, report, latched_copies)
     if not report.complete:
         LOGGER.warning(report.describe())
 

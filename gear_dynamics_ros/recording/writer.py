@@ -30,6 +30,17 @@ ratio so far) or its first message is ``split_duration_s`` or more older, by log
 this one. Every file repeats all schemas and channels; no message is lost or repeated at
 a boundary. Files are ``<directory>/<prefix>_<YYYY_MM_DD-HH_MM_SS>_<n>.mcap`` (n from 0;
 an existing file is never overwritten).
+
+Every file stands alone: a latched topic (added with a transient-local QoS, or
+``latched=True``) has its last message remembered, and a file that was started after it
+(a split, a retry, or :meth:`McapRecorder.hold_latched` state) begins with a copy of it,
+written just before the file's first message. A copy keeps the original's sequence
+number and publish time; its log time is that first message's (see ``_write_copies``).
+The copies of a file are named in its ``gear_dynamics_ros.latched_copies`` Metadata
+record (topic -> sequence number); Statistics count them (they are in the file),
+``messages_written`` does not (they are not messages received), and
+:func:`..reader.read_messages` can leave them out (``latched_copies=False``) where files
+of one recording are read one after another.
 """
 
 from __future__ import annotations
@@ -53,6 +64,8 @@ from mcap.records import (
     Footer,
     Header,
     MessageIndex,
+    Metadata,
+    MetadataIndex,
     Schema,
     Statistics,
     SummaryOffset,
@@ -76,6 +89,8 @@ try:
 except ImportError:  # pragma: no cover
     _MCAP_VERSION = "unknown"
 LIBRARY = f"gear_dynamics_ros McapRecorder (mcap-python {_MCAP_VERSION} records)"
+#: the Metadata record naming a file's copies of latched messages: topic -> sequence number of the copy
+LATCHED_COPIES = "gear_dynamics_ros.latched_copies"
 
 
 def normalise_topic(topic: str) -> str:
@@ -156,7 +171,12 @@ class _McapFile:
         self.schema_ids: dict[str, int] = {}  # type name -> id
         self.channel_ids: dict[str, int] = {}  # topic -> id
         self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        # Metadata records not yet on disk: (record bytes, offset -> its index record);
+        # they go out with the next chunk, or with the summary
+        self._pending_records: list[tuple[bytes, Any]] = []
         self.message_count = 0  # messages on disk
+        self.copies = 0  # of them, copies of latched messages (McapRecorder._write_copies)
         self._channel_counts: dict[int, int] = {}
         self._start_time = 0
         self._end_time = 0
@@ -181,6 +201,7 @@ class _McapFile:
         self._chunk = _ChunkRecords()
         self._chunk_index: dict[int, list[tuple[int, int]]] = {}
         self.pending_messages = 0
+        self.pending_copies = 0
         self._chunk_start = 0
         self._chunk_end = 0
 
@@ -189,6 +210,11 @@ class _McapFile:
     @property
     def pending_bytes(self) -> int:
         return self._chunk.count
+
+    @property
+    def pending_own(self) -> int:
+        """Messages of the open chunk that are not copies of latched ones."""
+        return self.pending_messages - self.pending_copies
 
     @property
     def chunk_start_time(self) -> int:
@@ -214,7 +240,8 @@ class _McapFile:
         self._chunk.add_record(channel)
         return channel.id
 
-    def add_message(self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes) -> None:
+    def add_message(self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes,
+                    copy: bool = False) -> None:
         offset = self._chunk.count
         self._chunk.add_message(channel_id, sequence, log_time, publish_time, data)
         self._chunk_index.setdefault(channel_id, []).append((log_time, offset))
@@ -224,8 +251,29 @@ class _McapFile:
             self._chunk_start = min(self._chunk_start, log_time)
             self._chunk_end = max(self._chunk_end, log_time)
         self.pending_messages += 1
+        self.pending_copies += copy
         if self.first_log_time is None:
             self.first_log_time = log_time
+
+    def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
+        """A Metadata record, written before the next chunk (or with the summary)."""
+        out = RecordBuilder()
+        Metadata(name=name, metadata=dict(metadata)).write(out)
+        data = out.end()
+        self._pending_records.append((data, lambda offset: MetadataIndex(offset, len(data), name)))
+
+    def _take_pending(self, start: int) -> tuple[list[bytes], list[Any]]:
+        """The pending records as bytes to write at offset start, and their index records."""
+        parts, indexes = [], []
+        for data, index in self._pending_records:
+            indexes.append(index(start))
+            parts.append(data)
+            start += len(data)
+        return parts, indexes
+
+    def _count_indexes(self, indexes: list[Any]) -> None:
+        self._pending_records = []
+        self._metadata_indexes += indexes
 
     # -------------------------------------------------------------- disk
 
@@ -268,10 +316,12 @@ class _McapFile:
             raise
 
     def flush_chunk(self) -> None:
-        """Write the open chunk and its message indexes (nothing if it holds no message).
+        """Write the pending Metadata records, the open chunk and its message indexes (nothing if the
+        chunk holds no message).
 
-        On OSError the open chunk's messages are gone (pending_messages tells how many
-        there were before the call) and the file ends at the previous chunk.
+        On OSError the open chunk's messages and those records are gone (pending_messages
+        tells how many messages there were before the call) and the file ends at the
+        previous chunk.
         """
         if self.pending_messages == 0:
             return
@@ -294,7 +344,8 @@ class _McapFile:
         head = _CHUNK_HEAD.pack(Opcode.CHUNK, record_length, self._chunk_start, self._chunk_end, raw_size,
                                 crc) + head_rest
         chunk_length = 9 + record_length
-        start = self.size
+        records_before, record_indexes = self._take_pending(self.size)
+        start = self.size + sum(len(r) for r in records_before)
         out = RecordBuilder()
         offsets: dict[int, int] = {}
         counts: dict[int, int] = {}
@@ -306,12 +357,15 @@ class _McapFile:
                            chunk_start_offset=start, chunk_length=chunk_length, message_index_offsets=offsets,
                            message_index_length=out.count, compression=compression.decode(),
                            compressed_size=payload_size, uncompressed_size=raw_size)
-        n = self.pending_messages
+        n, copies = self.pending_messages, self.pending_copies
         chunk_start, chunk_end = self._chunk_start, self._chunk_end
         self._reset_chunk()
-        self._append_or_cut([head, *payload, out.end()])
+        self._pending_records = []
+        self._append_or_cut([*records_before, head, *payload, out.end()])
         # on disk: count it
+        self._count_indexes(record_indexes)
         self._chunk_indexes.append(index)
+        self.copies += copies
         if self.message_count == 0:
             self._start_time, self._end_time = chunk_start, chunk_end
         else:
@@ -327,11 +381,14 @@ class _McapFile:
         self._reset_chunk()
 
     def finish(self) -> None:
-        """Write the open chunk, DataEnd, the summary, the footer and the closing magic; close."""
+        """Write the open chunk, the pending Metadata records, DataEnd, the summary, the footer and the
+        closing magic; close."""
         self.flush_chunk()
+        records, record_indexes = self._take_pending(self.size)
+        records_data = b"".join(records)
         data_end = RecordBuilder()
         DataEnd(data_section_crc=0).write(data_end)
-        summary_start = self.size + data_end.count
+        summary_start = self.size + len(records_data) + data_end.count
         summary = RecordBuilder()
         groups: list[SummaryOffset] = []
 
@@ -342,9 +399,11 @@ class _McapFile:
             groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
                                         group_length=summary.count - begin))
 
+        metadata_indexes = self._metadata_indexes + record_indexes
         stats = Statistics(
             message_count=self.message_count, schema_count=len(self.schemas), channel_count=len(self.channels),
-            attachment_count=0, metadata_count=0, chunk_count=len(self._chunk_indexes),
+            attachment_count=0, metadata_count=len(metadata_indexes),
+            chunk_count=len(self._chunk_indexes),
             message_start_time=self._start_time, message_end_time=self._end_time,
             channel_message_counts=dict(self._channel_counts),
         )
@@ -353,7 +412,7 @@ class _McapFile:
         group(Opcode.STATISTICS, [stats])
         group(Opcode.CHUNK_INDEX, self._chunk_indexes)
         group(Opcode.ATTACHMENT_INDEX, [])
-        group(Opcode.METADATA_INDEX, [])
+        group(Opcode.METADATA_INDEX, metadata_indexes)
         summary_offset_start = summary_start + summary.count
         for offset in groups:
             offset.write(summary)
@@ -362,8 +421,9 @@ class _McapFile:
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start), crc)
         footer = RecordBuilder()
         Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc).write(footer)
-        # DataEnd, summary, footer and magic in one write: all there, or the file ends at its last chunk
-        self._append_or_cut(data_end.end() + summary_data + footer.end() + MAGIC)
+        # records, DataEnd, summary, footer and magic in one write: all there, or the file ends at its last chunk
+        self._append_or_cut(records_data + data_end.end() + summary_data + footer.end() + MAGIC)
+        self._count_indexes(record_indexes)
         self.abort()
 
     def abort(self) -> None:
@@ -381,8 +441,18 @@ class _Topic:
     type_name: str
     definition: bytes
     metadata: dict[str, str]
+    latched: bool = False
     sequence: int = 0
     written: int = field(default=0)
+    #: latched topics: the last message (CDR bytes, publish time, sequence number; None: never in a file)
+    last: tuple[bytes, int, int | None] | None = None
+
+
+def is_transient_local(qos: Any) -> bool:
+    """Whether a QoS profile (rclpy QoSProfile, or a list of them) has transient-local ("latched") durability."""
+    profiles = list(qos) if isinstance(qos, (list, tuple)) else [qos]
+    return bool(profiles) and all(getattr(getattr(p, "durability", None), "name", "") == "TRANSIENT_LOCAL"
+                                  for p in profiles)
 
 
 class McapRecorder:
@@ -396,7 +466,7 @@ class McapRecorder:
 
     Never raises for I/O problems (see ``last_error``); raises ValueError for invalid
     arguments and RecordingError from :meth:`add_topic` for a type that is not installed.
-    Thread-safe.
+    Thread-safe. Every file starts with the last message of each latched topic (module notes).
     """
 
     def __init__(self, directory: str | os.PathLike[str], prefix: str = "gear_dynamics", split_size_bytes: int = 0,
@@ -485,10 +555,12 @@ class McapRecorder:
 
     # ------------------------------------------------------------------ topics and messages
 
-    def add_topic(self, topic: str, type_name: str, qos: Any = None) -> None:
+    def add_topic(self, topic: str, type_name: str, qos: Any = None, *, latched: bool | None = None) -> None:
         """Register a topic (fully qualified name) of a message type, with the QoS its publisher offers if known.
 
-        Adding the same topic again with the same type is a no-op (the first QoS stays).
+        latched: repeat its last message at the start of every later file; None: if the QoS
+        is transient local. Adding the same topic again with the same type is a no-op (the
+        first QoS stays).
         """
         name = normalise_topic(topic)
         package, namespace, type_ = split_type_name(type_name)
@@ -505,7 +577,8 @@ class McapRecorder:
             hash_string = type_hash(full_type)
             if hash_string:
                 metadata["topic_type_hash"] = hash_string
-            entry = _Topic(name, full_type, message_definition(full_type).encode(), metadata)
+            entry = _Topic(name, full_type, message_definition(full_type).encode(), metadata,
+                           is_transient_local(qos) if latched is None else bool(latched))
             self._topics[name] = entry
             if self._file is not None:
                 self._register(self._file, entry)
@@ -521,24 +594,41 @@ class McapRecorder:
             entry = self._topics.get(name)
             if entry is None:
                 raise KeyError(f"topic {name!r} was not added; call add_topic({name!r}, type_name) first")
-            if self._closed or not self._healthy or self._file is None:
-                self._dropped += 1
-                return False
             log_time, publish_time = int(log_time_ns), int(publish_time_ns)
+            if self._closed or not self._healthy or self._file is None:
+                return self._drop(entry, serialized, publish_time)
             f = self._file
             if f.first_log_time is not None and self._split_due(f, log_time):
                 if not self._rotate():
-                    self._dropped += 1
-                    return False
+                    return self._drop(entry, serialized, publish_time)
                 f = self._file
+            data = bytes(serialized)
+            if f.first_log_time is None:
+                self._write_copies(f, log_time, entry)
             entry.sequence = (entry.sequence + 1) & 0xFFFFFFFF
-            f.add_message(f.channel_ids[name], entry.sequence, log_time, publish_time, bytes(serialized))
+            f.add_message(f.channel_ids[name], entry.sequence, log_time, publish_time, data)
+            if entry.latched:
+                entry.last = (data, publish_time, entry.sequence)
             self._written += 1
             entry.written += 1
             if f.pending_bytes >= self._chunk_size or (self._chunk_ns and log_time - f.chunk_start_time
                                                        >= self._chunk_ns):
                 self._flush_chunk(f)
             return True
+
+    def hold_latched(self, topic: str, serialized: bytes, publish_time_ns: int) -> None:
+        """Take a message of a latched topic as its last one without writing it now: the next file to start
+        (or the current one, before its first message) begins with it. For state received while
+        no recorder was running. Raises KeyError for a topic never added, ValueError for one not latched.
+        """
+        name = normalise_topic(topic)
+        with self._lock:
+            entry = self._topics.get(name)
+            if entry is None:
+                raise KeyError(f"topic {name!r} was not added; call add_topic({name!r}, type_name) first")
+            if not entry.latched:
+                raise ValueError(f"topic {name!r} is not latched; add it with a transient-local QoS or latched=True")
+            entry.last = (bytes(serialized), int(publish_time_ns), None)
 
     def flush(self) -> None:
         """Write the open chunk to disk now (makes everything so far survive a crash)."""
@@ -584,6 +674,37 @@ class McapRecorder:
         schema_id = f.schema_ids.get(entry.type_name) or f.add_schema(entry.type_name, entry.definition)
         f.add_channel(entry.topic, schema_id, entry.metadata)
 
+    def _drop(self, entry: _Topic, serialized: bytes, publish_time: int) -> bool:
+        """Count a message that is not written; a latched one still becomes the state the next file starts with."""
+        if entry.latched:
+            entry.last = (bytes(serialized), publish_time, None)
+        self._dropped += 1
+        return False
+
+    def _write_copies(self, f: _McapFile, log_time: int, first: _Topic) -> None:
+        """Before the first message of a file (first, at log_time): a copy of the last message of every
+        other latched topic, so that the file stands alone.
+
+        A copy keeps the original's publish time (when it was sent) and sequence number (so that it is
+        recognisable as the same message), but gets the log time of the file's first message: playback
+        (replay, ros2 bag play) paces by log time from a file's first message, so an original log time
+        from long before would hold every message of the file back by that much and stretch the file's
+        time span; at the first message's time the state is in place when the file's data begins, as
+        rosbag2's repeated transient-local messages are (ros2/rosbag2#2386).
+        """
+        copies: dict[str, str] = {}
+        for entry in self._topics.values():
+            if not entry.latched or entry.last is None or entry is first:
+                continue
+            data, publish_time, sequence = entry.last
+            if sequence is None:  # never in a file (dropped, or held): it gets its number now
+                entry.sequence = sequence = (entry.sequence + 1) & 0xFFFFFFFF
+                entry.last = (data, publish_time, sequence)
+            f.add_message(f.channel_ids[entry.topic], sequence, log_time, publish_time, data, copy=True)
+            copies[entry.topic] = str(sequence)
+        if copies:
+            f.add_metadata(LATCHED_COPIES, copies)
+
     def _split_due(self, f: _McapFile, log_time: int) -> bool:
         if self._split_size and f.estimated_size >= self._split_size:
             return True
@@ -613,7 +734,7 @@ class McapRecorder:
         return True
 
     def _flush_chunk(self, f: _McapFile) -> bool:
-        pending = f.pending_messages
+        pending = f.pending_own
         try:
             f.flush_chunk()
             return True
@@ -623,7 +744,7 @@ class McapRecorder:
 
     def _finish_current(self) -> bool:
         f = self._file
-        pending = f.pending_messages
+        pending = f.pending_own
         try:
             f.finish()
         except OSError as err:
@@ -662,4 +783,4 @@ class McapRecorder:
         self._healthy = False
 
 
-__all__ = ["McapRecorder", "RecordingError", "normalise_topic"]
+__all__ = ["LATCHED_COPIES", "McapRecorder", "RecordingError", "is_transient_local", "normalise_topic"]

@@ -110,5 +110,6 @@ def test_recorder_unwritable_directory_is_reported_and_retry_recovers(make_recor
     node.stop_recording()
     files = sorted((blocker / "recordings").glob("*.mcap"))
     assert len(files) == 2 and str(files[0]) == first
-    assert _counts(files[0]) == {"/mesh_displacement": 2}
-    assert _counts(files[1]) == {"/mesh_displacement": 1}
+    # the description fed while nothing could be written, and while recording was off, starts each file
+    assert _counts(files[0]) == {"/mesh_displacement/description": 1, "/mesh_displacement": 2}
+    assert _counts(files[1]) == {"/mesh_displacement/description": 1, "/mesh_displacement": 1}
