@@ -64,8 +64,14 @@ def main() -> None:
     speed = node.create_publisher(Float64, "/speed", 10)
     client = node.create_client(SetParameters, "/sim_node/set_parameters")
     try:
+        def sim_node_matched() -> bool:
+            # recorder_node subscribes to /speed too: a count of one may be the recorder alone
+            readers = node.get_subscriptions_info_by_topic("/speed")
+            return (any(r.node_name == "sim_node" for r in readers)
+                    and speed.get_subscription_count() >= len(readers))
+
         deadline = time.monotonic() + 60
-        while (not client.service_is_ready() or speed.get_subscription_count() == 0) and time.monotonic() < deadline:
+        while (not client.service_is_ready() or not sim_node_matched()) and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
         speed.publish(Float64(data=3000.0))  # the run-up, at the node's ramp limit (10 s)
         start = time.monotonic()
