@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from ..model.parameters import GearTrainParameters
 from ..solver.stepper import MeshStepper
 
 
@@ -82,30 +83,85 @@ class StepperMap:
 LYAPUNOV_SWITCH_WINDOW = 0.0
 
 
-def gear_lyapunov(stepper: MeshStepper, periods: int, d0: float = 1e-7) -> tuple[float, np.ndarray]:
-    """Largest Lyapunov exponent per stage-1 mesh period, from the stepper's current state.
+@dataclass
+class LyapunovReference:
+    """The reference trajectory of a Lyapunov estimate, recorded so the perturbed twin can run elsewhere.
 
-    The stepper itself is advanced by ``periods`` (its Poincare points on the way
-    are returned too); a twin built from the same parameters carries the
-    perturbed trajectory.
+    Everything :func:`twin_exponent` needs: the stepper's settings and full state at the start, and what
+    the reference map showed the estimate (its state before each section and its observation after).
     """
-    from .motion import lyapunov_two_trajectories
 
-    twin = MeshStepper(stepper.params, stepper.sample_rate)
-    twin.xi, twin.omega_m, twin.backlash = stepper.xi, stepper.omega_m, stepper.backlash
-    twin.set_state(stepper.get_state())
-    # Each decision to kick rather than cut at a contact change moves the result by the kick's truncation
-    # error, far above d0 at the default window: with every change located, the map is smooth.
+    params: GearTrainParameters
+    sample_rate: float
+    operating_point: tuple[float, float, float]  # xi, omega_m, backlash of the stepper at the start
+    start: dict  # the stepper's get_state() at the start
+    states: np.ndarray  # (periods + 2, 2 bodies) (u, u') at the start and after each section
+    observed: np.ndarray  # (periods + 1, 2 coordinates) (x, x') at the end of each section
+    sections: np.ndarray  # (n, coordinates) Poincare x met on the way
+    mesh_period: float  # stage-1 mesh period, tau
+    section_tau: float  # one section of the map: a whole number of samples, close to one mesh period
+    periods: int
+
+
+class _RecordedMap:
+    """A recorded reference replayed as a PoincareMap: the same numbers, in the order they were met."""
+
+    def __init__(self, ref: LyapunovReference):
+        self.ref, self.k = ref, 0
+
+    def get_state(self) -> np.ndarray:
+        return self.ref.states[self.k].copy()
+
+    def set_state(self, state: np.ndarray) -> None:  # pragma: no cover - the estimate never moves its reference
+        raise AssertionError("a recorded reference cannot be displaced")
+
+    def next_section(self) -> np.ndarray:
+        self.k += 1
+        return self.ref.observed[self.k - 1].copy()
+
+
+def record_reference(stepper: MeshStepper, periods: int) -> LyapunovReference:
+    """Advance the stepper as the reference of a Lyapunov estimate does (periods + 1 sections), recording it."""
+    start = stepper.get_state()
     window = stepper.switch_window
-    stepper.switch_window = twin.switch_window = LYAPUNOV_SWITCH_WINDOW
+    stepper.switch_window = LYAPUNOV_SWITCH_WINDOW
     try:
         ref = StepperMap(stepper, keep_sections=True)
-        lam_per_section = lyapunov_two_trajectories(ref, StepperMap(twin), periods, d0)
+        states, observed = [ref.get_state()], []
+        for _ in range(periods + 1):
+            observed.append(ref.next_section())
+            states.append(ref.get_state())
     finally:
         stepper.switch_window = window
     sections = np.concatenate(ref.sections) if ref.sections else np.empty((0, stepper.train.num_coordinates))
-    # a section of StepperMap is a whole number of samples, close to one mesh period
-    return lam_per_section * stepper.mesh_period / (ref._n * stepper.dtau_sample), sections
+    return LyapunovReference(stepper.params, stepper.sample_rate, (stepper.xi, stepper.omega_m, stepper.backlash),
+                             start, np.array(states), np.array(observed), sections,
+                             stepper.mesh_period, ref._n * stepper.dtau_sample, periods)
+
+
+def twin_exponent(ref: LyapunovReference, d0: float = 1e-7) -> float:
+    """Largest Lyapunov exponent per stage-1 mesh period: a twin of the recorded reference, displaced by d0."""
+    from .motion import lyapunov_two_trajectories
+
+    twin = MeshStepper(ref.params, ref.sample_rate)
+    twin.xi, twin.omega_m, twin.backlash = ref.operating_point
+    twin.set_state(ref.start)
+    # Each decision to kick rather than cut at a contact change moves the result by the kick's truncation
+    # error, far above d0 at the default window: with every change located, the map is smooth.
+    twin.switch_window = LYAPUNOV_SWITCH_WINDOW
+    lam_per_section = lyapunov_two_trajectories(_RecordedMap(ref), StepperMap(twin), ref.periods, d0)
+    return lam_per_section * ref.mesh_period / ref.section_tau
+
+
+def gear_lyapunov(stepper: MeshStepper, periods: int, d0: float = 1e-7) -> tuple[float, np.ndarray]:
+    """Largest Lyapunov exponent per stage-1 mesh period, from the stepper's current state.
+
+    The stepper itself is the reference, advanced by periods + 1 sections (its Poincare points on the way
+    are returned too); a twin built from the same parameters carries the perturbed trajectory. The two
+    halves are :func:`record_reference` and :func:`twin_exponent`, which may run in other processes.
+    """
+    ref = record_reference(stepper, periods)
+    return twin_exponent(ref, d0), ref.sections
 
 
 # ----------------------------------------------------------------------------- reference systems
