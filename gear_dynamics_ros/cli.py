@@ -216,7 +216,7 @@ def _check_out(path: str | None, suffixes: tuple[str, ...], flag: str = "--out")
 
 
 def cmd_bifurcate(args: argparse.Namespace) -> int:
-    from .analysis.bifurcation import sweep, sweepable, to_arrays, values_between
+    from .analysis.bifurcation import Workers, sweep, sweepable, to_arrays, values_between
     from .analysis.plots import bifurcation_plot
 
     sweepable(args.param)
@@ -227,16 +227,18 @@ def cmd_bifurcate(args: argparse.Namespace) -> int:
     values = values_between(args.start, args.stop, args.num)
     branches = {"up": [("up", values)], "down": [("down", values[::-1])],
                 "both": [("up", values), ("down", values[::-1])]}[args.direction]
-    progress = Progress(len(values) * len(branches), f"bifurcate {args.param}")
-    start = time.perf_counter()
     results, labels = [], []
     state = None
-    for branch, vals in branches:
-        pts, state = sweep(params, settings, vals, args.workers, args.scheduler, progress,
-                           initial_state=state if branch == "down" and args.workers == 1 else None)
-        results += pts
-        labels += [branch] * len(pts)
-    wall = time.perf_counter() - start
+    with Workers(args.workers, args.scheduler) as pool:  # connects (or refuses the address) before any work
+        progress = Progress(len(values) * len(branches), f"bifurcate {args.param}")
+        start = time.perf_counter()
+        for branch, vals in branches:
+            # down continues from where up ended (segments: from the configured initial state)
+            pts, state = sweep(params, settings, vals, progress=progress, segments=args.segments, pool=pool,
+                               initial_state=state if branch == "down" else None)
+            results += pts
+            labels += [branch] * len(pts)
+        wall = time.perf_counter() - start
     arrays = to_arrays(results)
     arrays["branch"] = np.array(labels)
     counts: dict[str, int] = {}
@@ -251,7 +253,8 @@ def cmd_bifurcate(args: argparse.Namespace) -> int:
                          arrays["branch"])
     print(json.dumps({"parameter": args.param, "values": len(results), "wall_s": round(wall, 2),
                       "values_per_minute": round(60 * len(results) / wall, 1) if wall > 0 else None,
-                      "workers": args.workers, "motion_counts": counts, "out": args.out, "plot": args.plot}))
+                      "workers": pool.used, "segments": args.segments, "motion_counts": counts, "out": args.out,
+                      "plot": args.plot}))
     return 0
 
 
@@ -292,7 +295,7 @@ def cmd_figure(args: argparse.Namespace) -> int:
 
 
 def cmd_regime_map(args: argparse.Namespace) -> int:
-    from .analysis.bifurcation import SweepSettings, sweep, sweepable, values_between
+    from .analysis.bifurcation import SweepSettings, Workers, sweep_rows, sweepable, values_between
     from .analysis.plots import regime_map_plot
 
     (xname, xa, xb, nx), (yname, ya, yb, ny) = args.x, args.y
@@ -304,22 +307,23 @@ def cmd_regime_map(args: argparse.Namespace) -> int:
     settings = _settings(args, xname, base)
     _check_out(args.out, (".npz",))
     _check_out(args.plot, (".png", ".pdf", ".svg"), "--plot")
-    progress = Progress(len(xv) * len(yv), "regime-map")
+    row_settings = SweepSettings(xname, settings.transient_periods, settings.points, settings.channel,
+                                 settings.lyapunov_periods)
+    rows = [base.replace(**{yname: y}) if yname != "input_speed" else base.replace(input_speed=y) for y in yv]
     labels: list[str] = []
     codes = np.zeros((len(yv), len(xv)), dtype=int)
     lyap = np.zeros((len(yv), len(xv)))
-    start = time.perf_counter()
-    for i, y in enumerate(yv):  # continuation along x within each row; rows split over workers by sweep()
-        row_params = base.replace(**{yname: y}) if yname != "input_speed" else base.replace(input_speed=y)
-        pts, _ = sweep(row_params, SweepSettings(xname, settings.transient_periods, settings.points,
-                                                 settings.channel, settings.lyapunov_periods),
-                       xv, args.workers, args.scheduler, progress)
-        for j, p in enumerate(pts):
-            if p.motion.label not in labels:
-                labels.append(p.motion.label)
-            codes[i, j] = labels.index(p.motion.label)
-            lyap[i, j] = p.motion.lyapunov
-    wall = time.perf_counter() - start
+    with Workers(args.workers, args.scheduler) as pool:  # connects (or refuses the address) before any work
+        progress = Progress(len(xv) * len(yv), "regime-map")
+        start = time.perf_counter()
+        # each row one continuation along x from the configured initial state; rows side by side
+        for i, pts in enumerate(sweep_rows(rows, row_settings, xv, pool, progress)):
+            for j, p in enumerate(pts):
+                if p.motion.label not in labels:
+                    labels.append(p.motion.label)
+                codes[i, j] = labels.index(p.motion.label)
+                lyap[i, j] = p.motion.lyapunov
+        wall = time.perf_counter() - start
     order = sorted(labels, key=lambda s: (not s.startswith("period"), int(s.split("-")[1]) if s.startswith("period")
                                           else 0, s))
     remap = np.array([order.index(lbl) for lbl in labels]) if labels else np.zeros(0, dtype=int)
@@ -329,8 +333,8 @@ def cmd_regime_map(args: argparse.Namespace) -> int:
                             motion_labels=np.array(order), lyapunov=lyap)
     if args.plot:
         regime_map_plot(args.plot, np.array(xv), np.array(yv), codes, lyap, xname, yname, order)
-    print(json.dumps({"cells": codes.size, "wall_s": round(wall, 2), "labels": order, "out": args.out,
-                      "plot": args.plot}))
+    print(json.dumps({"cells": codes.size, "wall_s": round(wall, 2), "workers": pool.used, "labels": order,
+                      "out": args.out, "plot": args.plot}))
     return 0
 
 
@@ -402,8 +406,14 @@ def build_parser() -> argparse.ArgumentParser:
     bif.add_argument("--out", help="results (.npz)")
     bif.add_argument("--plot", help="diagram (.png, .pdf, .svg)")
     bif.add_argument("--title", help="plot title")
-    bif.add_argument("--workers", type=int, default=1, help="local processes (segments run side by side)")
-    bif.add_argument("--scheduler", help="address of a Dask distributed scheduler (tcp://host:port)")
+    bif.add_argument("--workers", type=int, default=1,
+                     help="local processes for the Lyapunov exponent and class of each value; the continuation "
+                          "itself runs serially, so the result is the serial sweep's")
+    bif.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                     help="a Dask distributed scheduler whose workers take that per-value work instead")
+    bif.add_argument("--segments", action="store_true",
+                     help="NOT a continuation: split the values into one segment per worker, each starting from "
+                          "the configured initial state (faster; a segment may land on another branch)")
     bif.set_defaults(func=cmd_bifurcate)
 
     reg = sub.add_parser("regime-map", help="two-parameter map of the motion class and Lyapunov exponent")
@@ -413,8 +423,10 @@ def build_parser() -> argparse.ArgumentParser:
     reg.add_argument("--y", nargs=4, required=True, metavar=("NAME", "A", "B", "N"))
     reg.add_argument("--out", help="results (.npz)")
     reg.add_argument("--plot", help="map (.png, .pdf, .svg)")
-    reg.add_argument("--workers", type=int, default=1)
-    reg.add_argument("--scheduler", help="address of a Dask distributed scheduler")
+    reg.add_argument("--workers", type=int, default=1,
+                     help="local processes; rows (each one continuation along --x) run side by side")
+    reg.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                     help="a Dask distributed scheduler whose workers take the rows instead")
     reg.set_defaults(func=cmd_regime_map)
 
     fig = sub.add_parser("figure", help="the paper's four panels for one parameter set")

@@ -1,4 +1,4 @@
-"""Bifurcation sweeps with continuation, split into segments that run side by side.
+"""Bifurcation sweeps with continuation; the independent work per value runs side by side.
 
 A sweep steps one parameter through a list of values. At each value the model
 integrates ``transient_periods`` stage-1 mesh periods (discarded), records
@@ -6,29 +6,47 @@ integrates ``transient_periods`` stage-1 mesh periods (discarded), records
 Lyapunov exponent over ``lyapunov_periods``). The final state at one value is
 the initial state at the next (continuation, as the paper does).
 
-Parallel runs split the value list into contiguous segments; each segment
-starts from the configured initial state and continues within itself. Where
-the response is hysteretic, a segment's first value may land on another branch
-than a serial sweep would; ``workers=1`` reproduces the serial sweep exactly.
+What runs where:
+
+- the continuation chain is serial, in the calling process: transient,
+  section and the reference trajectory of the Lyapunov estimate (the stepper
+  itself, whose state the next value starts from);
+- per value, the perturbed twin of the Lyapunov estimate and the
+  classification are independent of the chain and of each other: they run in
+  local processes (``workers`` > 1) or on a Dask cluster (``scheduler``), the
+  same function as a serial sweep runs in-process, so every worker count gives
+  the serial sweep's numbers bit for bit;
+- a regime map's rows (each its own continuation from the configured initial
+  state) run side by side.
+
+``segments=True`` keeps the older split: the value list is cut into one
+contiguous segment per worker, each starting from the configured initial
+state. That is not a continuation across segment boundaries: where the
+response is hysteretic, a segment's first value may land on another branch.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import as_completed as _as_completed
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
 from ..model.parameters import SPECS_BY_NAME, GearTrainParameters, ParameterError, validate
 from ..solver.stepper import MeshStepper
 from .motion import MotionClass, classify
-from .sections import collect_section, gear_lyapunov, run_transient
+from .sections import LyapunovReference, collect_section, record_reference, run_transient, twin_exponent
 
 #: parameters the stepper can change in place (everything else rebuilds it, keeping the state)
 LIVE_PARAMETERS = ("xi", "omega_m", "backlash", "input_speed")
+
+#: seconds to reach a Dask scheduler (and for it to have a worker) before giving up
+SCHEDULER_TIMEOUT_S = 5.0
 
 
 def sweepable(name: str) -> None:
@@ -58,6 +76,17 @@ class SweepPoint:
     motion: MotionClass
 
 
+@dataclass
+class ValueJob:
+    """What the chain hands on at one value: its Poincare points and what the class still needs."""
+
+    value: float
+    poincare: np.ndarray  # (points,) of the channel
+    scale: float  # range of the channel over the recorded stretch (the attractor size)
+    column: int  # the channel's column in the mesh coordinates
+    reference: LyapunovReference | None  # None when lyapunov_periods = 0
+
+
 def set_parameter(stepper: MeshStepper, name: str, value: float) -> MeshStepper:
     """The stepper at a new parameter value, state kept (a new stepper if it must be rebuilt)."""
     if name in LIVE_PARAMETERS:
@@ -71,33 +100,168 @@ def set_parameter(stepper: MeshStepper, name: str, value: float) -> MeshStepper:
     return fresh
 
 
-def analyse_value(stepper: MeshStepper, settings: SweepSettings) -> tuple[np.ndarray, MotionClass]:
-    """Transient, section, Lyapunov exponent and class at the stepper's current values."""
+def continue_value(stepper: MeshStepper, settings: SweepSettings, value: float = float("nan")) -> ValueJob:
+    """The chain's part at one value: transient, section, Lyapunov reference (advances the stepper)."""
     run_transient(stepper, settings.transient_periods)
     column = stepper.train.channels.index(settings.channel)
     section = collect_section(stepper, settings.points)
-    lam, more = gear_lyapunov(stepper, settings.lyapunov_periods) if settings.lyapunov_periods > 0 else (
-        float("nan"), section.x[:0])
+    ref = record_reference(stepper, settings.lyapunov_periods) if settings.lyapunov_periods > 0 else None
+    return ValueJob(value, section.x[:, column], float(section.span[column]), column, ref)
+
+
+def finish_value(job: ValueJob) -> SweepPoint:
+    """The independent part at one value: the Lyapunov twin and the class."""
+    if job.reference is not None:
+        lam, more = twin_exponent(job.reference), job.reference.sections[:, job.column]
+    else:
+        lam, more = float("nan"), job.poincare[:0]
     # the 0-1 test wants a long series: the recorded points and those of the Lyapunov run
-    series = np.concatenate([section.x[:, column], more[:, column]])
-    motion = classify(section.x[:, column], lam, series_for_01=series, scale=float(section.span[column]))
-    return section.x[:, column], motion
+    series = np.concatenate([job.poincare, more])
+    return SweepPoint(job.value, job.poincare, classify(job.poincare, lam, series_for_01=series, scale=job.scale))
+
+
+def analyse_value(stepper: MeshStepper, settings: SweepSettings) -> tuple[np.ndarray, MotionClass]:
+    """Transient, section, Lyapunov exponent and class at the stepper's current values."""
+    point = finish_value(continue_value(stepper, settings))
+    return point.poincare, point.motion
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse a Dask scheduler address that is not [tcp|tls]://HOST:PORT, before trying to connect."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    refusal = f"--scheduler {address!r}: not a scheduler address; allowed: tcp://HOST:PORT (PORT 1 to 65535)"
+    try:
+        scheme, location = parse_address(address, strict=False)
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError):
+        raise ParameterError(refusal) from None
+    if scheme not in ("tcp", "tls") or not host or not 0 < int(port) < 65536:
+        raise ParameterError(refusal)
+
+
+def _load_kernel() -> None:
+    """A worker process's start: import the model and load the compiled kernel from numba's cache."""
+    from ..model.parameters import default_preset_path, load_parameters
+
+    MeshStepper(load_parameters([default_preset_path("paper")])).advance(1)
+
+
+class Workers:
+    """Where the independent jobs run: in this process (count 1), in local processes, or on a Dask cluster.
+
+    A context manager; ``submit`` returns a concurrent.futures.Future in every case (done at once in
+    this process). ``used``: the processes or cluster workers the jobs had (at most one per job).
+    """
+
+    def __init__(self, count: int = 1, scheduler: str | None = None):
+        if count < 1:
+            raise ParameterError(f"--workers = {count}: allowed: >= 1")
+        if scheduler is not None:
+            if count != 1:
+                raise ParameterError(f"--workers {count} with --scheduler: the cluster's workers do the work; "
+                                     "allowed: one of the two")
+            check_scheduler(scheduler)
+        self.count, self.scheduler = count, scheduler
+        self.size = count  # workers available (a cluster's, once connected)
+        self._jobs = 0
+        self._client = self._executor = None
+
+    def __enter__(self) -> Self:
+        if self.scheduler is not None:
+            self._connect()
+        elif self.count > 1:
+            self._executor = ProcessPoolExecutor(self.count, mp_context=multiprocessing.get_context("spawn"),
+                                                 initializer=_load_kernel)
+            for _ in range(self.count):  # start every process now: they load while the chain's first value runs
+                self._executor.submit(int)
+        return self
+
+    def _connect(self) -> None:
+        from dask.distributed import Client
+
+        try:
+            self._client = Client(self.scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+        except OSError as err:
+            raise ParameterError(f"--scheduler {self.scheduler!r}: cannot connect: {err}") from None
+        try:
+            self._client.wait_for_workers(1, timeout=SCHEDULER_TIMEOUT_S)
+        except (OSError, TimeoutError):
+            self._client.close()
+            raise ParameterError(f"--scheduler {self.scheduler!r}: the scheduler has no workers "
+                                 f"(waited {SCHEDULER_TIMEOUT_S:g} s)") from None
+        self.size = len(self._client.scheduler_info().get("workers", {}))
+        self._executor = self._client.get_executor(pure=False)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._client is not None:
+            self._client.close()
+        elif self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+
+    @property
+    def used(self) -> int:
+        return max(1, min(self.size, self._jobs))
+
+    def submit(self, fn: Callable[[Any], Any], arg: Any) -> Future:
+        self._jobs += 1
+        if self._executor is None:
+            done: Future = Future()
+            done.set_result(fn(arg))
+            return done
+        return self._executor.submit(fn, arg)
+
+
+class _Tally:
+    """Futures in submission order; progress counted once per job, as each is seen finished."""
+
+    def __init__(self, progress: Callable[[int], None] | None, counts: Callable[[Any], int]):
+        self.progress, self.counts = progress, counts
+        self.futures: list[Future] = []
+        self._open: set[Future] = set()
+
+    def add(self, fut: Future) -> None:
+        self.futures.append(fut)
+        self._open.add(fut)
+        self._report([f for f in self._open if f.done()])
+
+    def _report(self, done: list[Future]) -> None:
+        for fut in done:
+            self._open.discard(fut)
+            if self.progress:
+                self.progress(self.counts(fut.result()))
+
+    def results(self) -> list:
+        for fut in _as_completed(list(self._open)):
+            self._report([fut])
+        return [f.result() for f in self.futures]
+
+
+def _gather(futures: list[Future], progress: Callable[[int], None] | None, counts: Callable[[Any], int]) -> list:
+    tally = _Tally(progress, counts)
+    for fut in futures:
+        tally.add(fut)
+    return tally.results()
+
+
+def run_continuation(params: GearTrainParameters, settings: SweepSettings, values: list[float], pool: Workers,
+                     state: dict | None = None,
+                     progress: Callable[[int], None] | None = None) -> tuple[list[SweepPoint], dict]:
+    """Continuation over values (serial), the independent part of each value on the pool; points and final state."""
+    stepper = MeshStepper(params)
+    if state is not None:
+        stepper.set_state(state)
+    tally = _Tally(progress, lambda _: 1)
+    for v in values:
+        stepper = set_parameter(stepper, settings.name, float(v))
+        tally.add(pool.submit(finish_value, continue_value(stepper, settings, float(v))))
+    return tally.results(), stepper.get_state()
 
 
 def run_segment(params: GearTrainParameters, settings: SweepSettings, values: list[float],
                 state: dict | None = None, progress: Callable[[int], None] | None = None) -> tuple[list[SweepPoint], dict]:
-    """Continuation over values; returns the points and the final state."""
-    stepper = MeshStepper(params)
-    if state is not None:
-        stepper.set_state(state)
-    out = []
-    for v in values:
-        stepper = set_parameter(stepper, settings.name, float(v))
-        pts, motion = analyse_value(stepper, settings)
-        out.append(SweepPoint(float(v), pts, motion))
-        if progress:
-            progress(1)
-    return out, stepper.get_state()
+    """Continuation over values, all in this process; returns the points and the final state."""
+    return run_continuation(params, settings, values, Workers(1), state, progress)
 
 
 def _segment_job(args: tuple) -> list[SweepPoint]:
@@ -113,49 +277,30 @@ def split(values: list[float], parts: int) -> list[list[float]]:
 
 def sweep(params: GearTrainParameters, settings: SweepSettings, values: list[float], workers: int = 1,
           scheduler: str | None = None, progress: Callable[[int], None] | None = None,
-          initial_state: dict | None = None) -> tuple[list[SweepPoint], dict | None]:
-    """Run a sweep; returns the points in value order and, for serial runs, the final state."""
+          initial_state: dict | None = None, segments: bool = False,
+          pool: Workers | None = None) -> tuple[list[SweepPoint], dict | None]:
+    """Run a sweep; returns the points in value order and the final state (None for segments).
+
+    ``pool`` (open) is used instead of ``workers``/``scheduler`` where given. With ``segments`` the
+    values are split into one segment per worker, each from the configured initial state.
+    """
     sweepable(settings.name)
-    if workers < 1:
-        raise ParameterError(f"--workers = {workers}: allowed: >= 1")
-    if scheduler:
-        return _sweep_dask(params, settings, values, workers, scheduler, progress), None
-    if workers == 1:
-        return run_segment(params, settings, values, initial_state, progress)
-    segments = split(values, workers)
-    results: list[SweepPoint] = []
-    import multiprocessing
-
-    with ProcessPoolExecutor(len(segments), mp_context=multiprocessing.get_context("spawn")) as pool:
-        for seg in pool.map(_segment_job, [(params, settings, s) for s in segments]):
-            results.extend(seg)
-            if progress:
-                progress(len(seg))
-    return results, None
+    if pool is None:
+        with Workers(workers, scheduler) as own:
+            return sweep(params, settings, values, progress=progress, initial_state=initial_state,
+                         segments=segments, pool=own)
+    if not segments:
+        return run_continuation(params, settings, values, pool, initial_state, progress)
+    futures = [pool.submit(_segment_job, (params, settings, s)) for s in split(values, pool.size)]
+    return [p for seg in _gather(futures, progress, len) for p in seg], None
 
 
-def _sweep_dask(params, settings, values, workers, address, progress) -> list[SweepPoint]:
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError as err:  # pragma: no cover - dask is in requirements.txt
-        raise ParameterError(f"--scheduler needs dask.distributed: {err}") from None
-    try:
-        client = Client(address, timeout="10s")
-    except OSError as err:
-        raise ParameterError(f"--scheduler {address!r}: cannot connect: {err}") from None
-    try:
-        n_workers = max(workers, len(client.scheduler_info().get("workers", {})), 1)
-        segments = split(values, n_workers)
-        futures = [client.submit(_segment_job, (params, settings, s), pure=False) for s in segments]
-        by_future = {}
-        for fut in as_completed(futures):
-            seg = fut.result()
-            by_future[fut.key] = seg
-            if progress:
-                progress(len(seg))
-        return [p for fut in futures for p in by_future[fut.key]]
-    finally:
-        client.close()
+def sweep_rows(rows: list[GearTrainParameters], settings: SweepSettings, values: list[float], pool: Workers,
+               progress: Callable[[int], None] | None = None) -> list[list[SweepPoint]]:
+    """One continuation over values per row of parameters, from the configured initial state; rows side by side."""
+    sweepable(settings.name)
+    futures = [pool.submit(_segment_job, (row, settings, values)) for row in rows]
+    return _gather(futures, progress, len)
 
 
 def values_between(start: float, stop: float, num: int, flag: str = "--num") -> list[float]:

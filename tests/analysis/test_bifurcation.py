@@ -1,4 +1,4 @@
-"""Bifurcation sweeps of the gear model: continuation, classes, parallel runs, Dask, the CLI."""
+"""Bifurcation sweeps of the gear model: continuation, classes, the CLI (parallel runs: test_parallel_sweep)."""
 
 from __future__ import annotations
 
@@ -61,31 +61,6 @@ def test_split_keeps_order_and_covers_everything():
     vals = list(range(11))
     parts = split(vals, 3)
     assert [v for part in parts for v in part] == vals and len(parts) == 3
-
-
-@pytest.mark.slow
-def test_two_local_workers_match_their_segments():
-    p = params()
-    vals = [0.10, 0.11, 0.12, 0.13]
-    par, _ = sweep(p, FAST, vals, workers=2)
-    first, _ = run_segment(p, FAST, vals[:2])
-    second, _ = run_segment(p, FAST, vals[2:])
-    assert [q.value for q in par] == vals
-    for a, b in zip(par, first + second):
-        assert np.array_equal(a.poincare, b.poincare)
-
-
-@pytest.mark.slow
-def test_dask_local_cluster_gives_the_same_points():
-    distributed = pytest.importorskip("distributed")  # in requirements.txt; never absent in CI
-    p = params()
-    vals = [0.10, 0.12]
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
-        par, _ = sweep(p, FAST, vals, workers=2, scheduler=c.scheduler_address)
-    first, _ = run_segment(p, FAST, vals[:1])
-    second, _ = run_segment(p, FAST, vals[1:])
-    for a, b in zip(par, first + second):
-        assert np.array_equal(a.poincare, b.poincare)
 
 
 def test_lyapunov_sections_come_from_the_reference_trajectory():
