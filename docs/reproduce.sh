@@ -53,7 +53,7 @@ $GD bifurcate --param xi --start 0.02 --stop 0.12 --num 101 --config config/phys
     --out $D/unk_combined.npz --plot $F/unk_combined.png --title "xi sweep, geometric, in phase, k_a/k_m 0.3"
 
 # a regime map the paper does not have
-# serial, so each row is one continuation (segments would restart from the initial state)
+# each row one continuation along omega_m from the initial state (--workers runs rows side by side)
 $GD regime-map --x omega_m 0.5 2.0 61 --y xi 0.02 0.16 29 --points 60 --lyapunov-periods 200 --workers 1 \
     --out $D/regime_map.npz --plot $F/regime_map.png
 
