@@ -364,6 +364,32 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_recover(args: argparse.Namespace) -> int:
+    from .recording.errors import RecordingError
+    from .recording.reader import recover
+
+    def error(text: str) -> int:
+        print(f"gear-dynamics recover: error: {text}", file=sys.stderr)
+        return 2
+
+    source = Path(args.file)
+    if args.out is not None:
+        out = Path(args.out)
+        if out.is_dir():
+            return error(f"--out {args.out!r}: is a directory; give a file name")
+        if not out.parent.is_dir():
+            return error(f"--out {args.out!r}: directory {str(out.parent)!r} does not exist")
+        if out.exists() and source.exists() and not out.samefile(source):
+            return error(f"--out {args.out!r}: the file exists; remove it or give another name "
+                         "(nothing is overwritten but FILE itself, when --out is left out)")
+    try:
+        report = recover(source, args.out)
+    except RecordingError as err:
+        return error(str(err))
+    print(report.summary())
+    return 0
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", action="append", metavar="FILE",
                    help="ROS 2 parameter file (repeatable; later files override earlier). Default: the paper preset")
@@ -465,6 +491,19 @@ def build_parser() -> argparse.ArgumentParser:
                      help="simulated time dropped at the start of each segment")
     ana.add_argument("--points", type=int, default=500, help="last Poincare points of a segment used to classify")
     ana.set_defaults(func=cmd_analyze)
+
+    rcv = sub.add_parser("recover", help="finalise an MCAP file left unfinished (a recorder killed, a disk full)",
+                         description="Rewrite every readable message of FILE into a finalised MCAP file "
+                         "(summary, statistics, indexes) that any MCAP reader opens, and print one line: the "
+                         "messages, channels and time span kept and the bytes dropped from a torn tail. Without "
+                         "--out, FILE is replaced in place (through FILE.recovering, synced, then renamed: FILE "
+                         "is either the old or the new file, never half of one); a finalised, intact FILE is "
+                         "left as it is; a file a running recorder holds is refused. Exit 2 with one line for "
+                         "a file that cannot be recovered.")
+    rcv.add_argument("file", metavar="FILE.mcap", help="the recording to recover")
+    rcv.add_argument("--out", metavar="FILE.mcap", help="write the recovered file here instead and keep FILE "
+                     "(must not exist yet)")
+    rcv.set_defaults(func=cmd_recover)
     return parser
 
 

@@ -12,7 +12,9 @@ calls ``self._record(topic, data, info)`` from its raw callbacks.
 Every file stands alone: the last message of each latched (transient-local) topic is kept
 here also while nothing records, and a new recorder (``record`` switched on again, a retry
 after the directory could not be used) starts its first file with it, as McapRecorder
-starts each later file.
+starts each later file. The first start also recovers, in place, the unfinished files
+(no footer: a recorder killed) of this prefix in ``record_dir`` that no running recorder
+holds, and logs a line for each.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ DEFAULT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=
 IN_DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300, reliability=ReliabilityPolicy.RELIABLE)
 
 RECORD_RETRY_S = 10.0
+#: start of the recording files' names (McapRecorder's prefix); unfinished files of it are recovered at start
+RECORD_PREFIX = "gear_dynamics"
 #: messages waiting for the writer thread beyond this many bytes are dropped (and reported)
 RECORD_BACKLOG_BYTES = 64 * 1024 * 1024
 COMPRESSIONS = ("zstd", "none")
@@ -165,6 +169,23 @@ class McapRecording:
         self._record_bytes_mark = (time.monotonic(), 0)
         self._record_subs: list[Any] = []
         self._record_latched: dict[str, tuple[bytes, int]] = {}  # latched topic -> (CDR bytes, publish time)
+        self._recovered_unfinished = False
+
+    def _recover_unfinished(self) -> None:
+        """Recover the unfinished files of a recorder that was killed (see the module); once per node."""
+        self._recovered_unfinished = True
+        try:
+            from ..recording.reader import recover_unfinished
+
+            results = recover_unfinished(self._node["record_dir"], RECORD_PREFIX)
+        except Exception as err:  # noqa: BLE001 - recording goes on without it
+            self.get_logger().warn(f"recording: looking for unfinished files failed: {err}")
+            return
+        for result in results:
+            if isinstance(result, Exception):
+                self.get_logger().warn(f"recording: cannot recover an unfinished file: {result}")
+            else:
+                self.get_logger().info(f"recording: {result.summary()}")
 
     def _start_recording(self) -> None:
         try:
@@ -173,9 +194,11 @@ class McapRecording:
             self._set_record_error(DiagnosticStatus.WARN, f"recorder not available (recording.writer: {err})")
             return
         n = self._node
+        if not self._recovered_unfinished:
+            self._recover_unfinished()
         try:
             recorder = McapRecorder(
-                n["record_dir"], prefix="gear_dynamics", split_size_bytes=round(n["record_split_size_mb"] * 1e6),
+                n["record_dir"], prefix=RECORD_PREFIX, split_size_bytes=round(n["record_split_size_mb"] * 1e6),
                 split_duration_s=float(n["record_split_duration_s"]), compression=n["record_compression"],
             )
             for topic, (type_name, qos) in self._record_topics.items():

@@ -19,7 +19,10 @@ in mesh_displacement, and its process CPU share.
 
 SIGINT or SIGTERM: what is in flight is taken for half a second, then the file is
 finalised (summary, statistics). SIGKILL: everything up to the last complete chunk
-stays readable (the package's reader recovers it).
+stays readable; the node's next start recovers the file in place and logs what it kept
+(``gear-dynamics recover FILE`` does the same by hand). Every file, also each file of a
+split recording, starts with the last message of each latched topic (the stream
+description, the motion verdict), so that any one file analyses and replays alone.
 """
 
 from __future__ import annotations

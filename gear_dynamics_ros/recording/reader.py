@@ -10,14 +10,20 @@ Messages come in file order, i.e. the order they were written.
 Errors that make a file unusable raise :class:`RecordingError` (a clear message with the
 file name): a missing file, an empty one, one that is not MCAP, a message type that is
 not installed, a message encoding other than cdr.
+
+Recovery (:func:`recover`, ``gear-dynamics recover``) rewrites what is readable into a
+finalised file, in place or elsewhere; :func:`recover_unfinished` does it for every
+unfinished file of a recorder's directory that no running recorder holds.
 """
 
 from __future__ import annotations
 
+import fcntl
 import io
 import logging
 import os
 import struct
+import time
 import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -123,6 +129,7 @@ class ReadReport:
     problems: list[str] = field(default_factory=list)
     #: messages that repeat latched state at the start of a split file (counted in messages when read)
     latched_copies: int = 0
+    skipped_chunks: int = 0
 
     @property
     def unreadable_bytes(self) -> int:
@@ -216,6 +223,7 @@ class McapRecording:
                     if problem is not None:
                         report.problems.append(f"chunk at byte {pos} skipped: {problem}")
                         report.skipped_bytes += end - pos
+                        report.skipped_chunks += 1
                     else:
                         report.chunks += 1
                         yield from inner
@@ -422,70 +430,232 @@ def read_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = N
         LOGGER.warning(report.describe())
 
 
-def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> ReadReport:
-    """Rewrite every readable message of path (truncated or not) into a finalised MCAP file at out_path.
+#: the footer record (opcode, length, summary start, summary offset start, CRC) and the closing magic
+_FOOTER_TAIL = 1 + 8 + 8 + 8 + 4 + len(MAGIC)
+#: a recorder's file changed less than this long ago is left alone by recover_unfinished: the moment between
+#: a recorder creating its file and locking it
+RECOVER_MIN_AGE_S = 1.0
+RECOVERED_BY = "(recovered by gear_dynamics_ros)"
+#: uncompressed bytes per chunk of a recovered file
+RECOVER_CHUNK_SIZE = 1 << 20
 
-    Schemas, channels (with their metadata), message times and sequence numbers, the
-    header's profile, attachments and metadata records are kept; chunks are zstd. The
-    output is written to a temporary name and renamed, so out_path is either complete or
-    untouched. Returns the report of the pass over path.
+
+def is_finalised(path: str | os.PathLike[str]) -> bool:
+    """Whether a file ends with an MCAP footer and the closing magic (read from its last bytes only)."""
+    try:
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size < 2 * len(MAGIC) + _FOOTER_TAIL:
+                return False
+            f.seek(size - _FOOTER_TAIL)
+            tail = f.read(_FOOTER_TAIL)
+    except OSError:
+        return False
+    opcode, length = _RECORD_HEADER.unpack_from(tail)
+    return tail.endswith(MAGIC) and opcode == Opcode.FOOTER and length == 20
+
+
+def _held_by_a_writer(fd: int, exclusive: bool) -> bool:
+    """True if another open file description holds the advisory lock a McapRecorder keeps on its file;
+    otherwise the lock is taken on fd (released when fd is closed)."""
+    try:
+        fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False  # no flock on this file system: nothing to tell
+    return False
+
+
+@dataclass
+class RecoveryReport(ReadReport):
+    """What :func:`recover` kept: the pass over the input (a ReadReport) and the output written."""
+
+    out_path: str = ""
+    channels: int = 0
+    start_ns: int | None = None  # log time of the first and last message kept
+    end_ns: int | None = None
+    out_bytes: int = 0
+    rewritten: bool = True  # False: the file was finalised and sound, and left as it was
+    still_open: bool = False  # the input was being written (locked by a recorder): the output is a snapshot
+
+    @property
+    def torn_bytes(self) -> int:
+        """Bytes at the end of the input that could not be read (a torn tail)."""
+        return self.file_bytes - self.readable_bytes
+
+    def summary(self) -> str:
+        """One line: what was kept, and what was dropped."""
+        where = self.path if self.out_path in ("", self.path) else f"{self.path} -> {self.out_path}"
+        kept = f"{self.messages} messages on {self.channels} channel{'' if self.channels == 1 else 's'}"
+        if self.start_ns is not None and self.end_ns is not None:
+            start = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(self.start_ns // 1_000_000_000))
+            kept += f", {(self.end_ns - self.start_ns) / 1e9:.3f} s of log time from {start} UTC"
+        if not self.rewritten:
+            return f"{where}: finalised and intact, left as it was ({kept})"
+        dropped = [f"{self.torn_bytes} bytes dropped from a torn tail"]
+        if self.skipped_chunks:
+            dropped.append(f"{self.skipped_chunks} corrupt chunks ({self.skipped_bytes} bytes) skipped")
+        if self.still_open:
+            dropped.append("the input is still being written: a snapshot")
+        return f"recovered {where}: kept {kept}; {'; '.join(dropped)}"
+
+
+def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str] | None = None) -> RecoveryReport:
+    """Rewrite every readable message of path (truncated or not) into a finalised MCAP file.
+
+    out_path: where (None, or path itself: in place). The output is written under a
+    temporary name beside it (``<name>.recovering``), synced and renamed over out_path,
+    so out_path is either complete or untouched. In place, a file that is finalised and
+    sound is left as it is (``rewritten`` False), and a file a running recorder holds
+    (its lock) is refused. Schemas, channels (with their metadata), message times and
+    sequence numbers, the header's profile, attachments and metadata records are kept;
+    chunks are zstd; the file is finished as the recorder finishes its own files (the
+    same Metadata records). Returns the report of the pass; RecordingError for an input
+    that is not an MCAP file and for an output that cannot be written.
     """
-    from mcap.writer import CompressionType, Writer
+    from .writer import _McapFile
 
     recording = McapRecording(path)
-    src, dst = Path(path).resolve(), Path(out_path).resolve()
-    if src == dst:
-        raise RecordingError("recover() would overwrite its input; give another output path", path)
-    report = ReadReport(str(path))
-    tmp = dst.with_name(dst.name + ".part")
+    src = Path(path).resolve()
+    dst = src if out_path is None else Path(out_path).resolve()
+    in_place = dst == src
+    report = RecoveryReport(str(path), out_path=str(path) if out_path is None else str(out_path))
+    try:
+        held = open(src, "rb")  # noqa: SIM115 - closed in the finally below, after the rename
+    except OSError as err:
+        raise RecordingError(f"cannot be read: {err.strerror or err}", path) from None
+    try:
+        if _held_by_a_writer(held.fileno(), exclusive=in_place):
+            if in_place:
+                raise RecordingError("is open in a running recorder (it holds the file's lock); stop that "
+                                     "recorder first, or recover into another file with --out", path)
+            report.still_open = True
+        if in_place and is_finalised(src):
+            scan = recording.scan()
+            if scan.report.complete:
+                report.rewritten = False
+                report.messages = sum(scan.message_counts.values())
+                report.channels = len(scan.channels)
+                report.start_ns, report.end_ns = scan.start_ns, scan.end_ns
+                for name in ("file_bytes", "readable_bytes", "finalised", "chunks", "latched_copies"):
+                    setattr(report, name, getattr(scan.report, name))
+                report.out_bytes = report.file_bytes
+                return report
+        _rewrite(recording, dst, report, _McapFile)
+    finally:
+        held.close()
+    return report
+
+
+def _rewrite(recording: McapRecording, dst: Path, report: RecoveryReport, file_class: Any) -> None:
+    """Copy what is readable into dst through a temporary file (see recover)."""
+    tmp = dst.with_name(dst.name + ".recovering")
+    schemas: dict[int, Schema] = {}
     schema_ids: dict[int, int] = {}
     channel_ids: dict[int, int] = {}
-    schemas: dict[int, Schema] = {}
+    topics: dict[int, str] = {}
+    copies: dict[str, int] = {}  # as in McapRecording.iter_raw
+    out = None
+
+    def start(profile: str, library: str) -> Any:
+        with_note = library if library.endswith(RECOVERED_BY) else f"{library} {RECOVERED_BY}".strip()
+        try:
+            tmp.unlink()  # the leftover of a recovery that was itself interrupted
+        except FileNotFoundError:
+            pass
+        return file_class(tmp, "zstd", profile=profile, library=with_note)
+
     try:
-        with open(tmp, "wb") as f:
-            writer = Writer(f, compression=CompressionType.ZSTD)
-            started = False
-            for record in recording.records(report):
-                if isinstance(record, Header):
-                    writer.start(profile=record.profile, library=f"{record.library} (recovered by gear_dynamics_ros)")
-                    started = True
+        for record in recording.records(report):
+            if isinstance(record, Header):
+                out = out or start(record.profile, record.library)
+                continue
+            out = out or start("ros2", "")
+            if isinstance(record, Schema):
+                schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel) and record.id not in channel_ids:
+                sid = 0
+                if record.schema_id in schemas:
+                    if record.schema_id not in schema_ids:
+                        s = schemas[record.schema_id]
+                        schema_ids[record.schema_id] = out.add_schema(s.name, s.data, s.encoding)
+                    sid = schema_ids[record.schema_id]
+                channel_ids[record.id] = out.add_channel(record.topic, sid, dict(record.metadata),
+                                                         record.message_encoding)
+                topics[record.id] = record.topic
+            elif isinstance(record, Message):
+                cid = channel_ids.get(record.channel_id)
+                if cid is None:
                     continue
-                if not started:
-                    writer.start(profile="ros2")
-                    started = True
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel) and record.id not in channel_ids:
-                    sid = 0
-                    if record.schema_id:
-                        if record.schema_id not in schema_ids and record.schema_id in schemas:
-                            s = schemas[record.schema_id]
-                            schema_ids[record.schema_id] = writer.register_schema(s.name, s.encoding, s.data)
-                        sid = schema_ids.get(record.schema_id, 0)
-                    channel_ids[record.id] = writer.register_channel(record.topic, record.message_encoding, sid,
-                                                                     dict(record.metadata))
-                elif isinstance(record, Message):
-                    cid = channel_ids.get(record.channel_id)
-                    if cid is not None:
-                        writer.add_message(cid, record.log_time, record.data, record.publish_time, record.sequence)
-                        report.messages += 1
-                elif isinstance(record, Attachment):
-                    writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type,
-                                          record.data)
-                elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
-            if not started:
-                writer.start(profile="ros2")
-            writer.finish()
+                copy = bool(copies) and copies.pop(topics[record.channel_id], None) == record.sequence
+                report.latched_copies += copy
+                out.add_message(cid, record.sequence, record.log_time, record.publish_time, record.data, copy)
+                report.messages += 1
+                report.start_ns = record.log_time if report.start_ns is None else min(report.start_ns,
+                                                                                      record.log_time)
+                report.end_ns = record.log_time if report.end_ns is None else max(report.end_ns, record.log_time)
+                if out.pending_bytes >= RECOVER_CHUNK_SIZE:
+                    out.flush_chunk()
+            elif isinstance(record, Attachment):
+                out.add_attachment(record.create_time, record.log_time, record.name, record.media_type,
+                                   record.data)
+            elif isinstance(record, Metadata) and record.name not in {n for n, _ in out.closing_metadata()}:
+                # the closing records are written anew by finish(), from what this file holds
+                out.add_metadata(record.name, dict(record.metadata))
+                if record.name == LATCHED_COPIES:
+                    copies.update((t, int(n)) for t, n in record.metadata.items() if n.isdigit())
+        out = out or start("ros2", "")
+        report.channels = len(out.channels)
+        out.finish(sync=True)
+        report.out_bytes = out.size
         os.replace(tmp, dst)
     except OSError as err:
+        if out is not None:
+            out.abort()
         try:
             tmp.unlink()
         except OSError:
             pass
-        raise RecordingError(f"cannot write the recovered file {str(dst)!r}: {err.strerror or err}", path) from None
-    return report
+        raise RecordingError(f"cannot write the recovered file {str(dst)!r}: {err.strerror or err}",
+                             recording.path) from None
 
 
-__all__ = ["ChannelInfo", "McapRecording", "ReadReport", "RecordedMessage", "RecordingError", "Scan",
-           "message_type", "read_messages", "recover"]
+def unfinished_files(directory: str | os.PathLike[str], prefix: str,
+                     min_age_s: float = RECOVER_MIN_AGE_S) -> list[Path]:
+    """The ``<prefix>_*.mcap`` files of directory that have no footer, are held by no running recorder
+    (its lock) and have not changed for min_age_s; in name order."""
+    found = []
+    now = time.time()
+    for candidate in sorted(Path(directory).glob(f"{prefix}_*.mcap")):
+        try:
+            st = candidate.stat()
+        except OSError:
+            continue
+        if not candidate.is_file() or is_finalised(candidate) or now - st.st_mtime < min_age_s:
+            continue
+        try:
+            with open(candidate, "rb") as f:
+                if _held_by_a_writer(f.fileno(), exclusive=True):
+                    continue
+        except OSError:
+            continue
+        found.append(candidate)
+    return found
+
+
+def recover_unfinished(directory: str | os.PathLike[str], prefix: str,
+                       min_age_s: float = RECOVER_MIN_AGE_S) -> list[RecoveryReport | RecordingError]:
+    """Recover, in place, every file :func:`unfinished_files` finds; a report or the error for each, in order."""
+    results: list[RecoveryReport | RecordingError] = []
+    for path in unfinished_files(directory, prefix, min_age_s):
+        try:
+            results.append(recover(path))
+        except RecordingError as err:
+            results.append(err)
+    return results
+
+
+__all__ = ["ChannelInfo", "McapRecording", "ReadReport", "RecordedMessage", "RecordingError", "RecoveryReport",
+           "Scan", "is_finalised", "message_type", "read_messages", "recover", "recover_unfinished",
+           "unfinished_files"]

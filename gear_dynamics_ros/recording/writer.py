@@ -41,11 +41,15 @@ record (topic -> sequence number); Statistics count them (they are in the file),
 ``messages_written`` does not (they are not messages received), and
 :func:`..reader.read_messages` can leave them out (``latched_copies=False``) where files
 of one recording are read one after another.
+
+While a file is open the recorder holds an exclusive advisory lock on it (``flock``), so
+that :func:`..reader.recover_unfinished` never touches another recorder's open file.
 """
 
 from __future__ import annotations
 
 import errno
+import fcntl
 import os
 import struct
 import threading
@@ -58,6 +62,8 @@ from typing import Any, Self
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
+    Attachment,
+    AttachmentIndex,
     Channel,
     ChunkIndex,
     DataEnd,
@@ -158,13 +164,22 @@ class _ChunkRecords:
 
 
 class _McapFile:
-    """One MCAP file being written: header, chunks, then the summary. Counts only what is on disk."""
+    """One MCAP file being written: header, chunks, then the summary. Counts only what is on disk.
 
-    def __init__(self, path: Path, compression: str):
+    The recorder writes its files through it, and :func:`..reader.recover` its recovered
+    ones, so both end the same way (:meth:`finish`).
+    """
+
+    def __init__(self, path: Path, compression: str, profile: str = PROFILE, library: str = LIBRARY):
         self.path = path
         self.compression = compression
         flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
         self._fd: int | None = os.open(path, flags, 0o644)
+        try:
+            # held until the file is closed: recover_unfinished() leaves a locked file alone
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            pass  # a file system without flock: the file is written all the same
         self.size = 0  # bytes on disk
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
@@ -172,7 +187,8 @@ class _McapFile:
         self.channel_ids: dict[str, int] = {}  # topic -> id
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
-        # Metadata records not yet on disk: (record bytes, offset -> its index record);
+        self._attachment_indexes: list[AttachmentIndex] = []
+        # Metadata and Attachment records not yet on disk: (record bytes, offset -> its index record);
         # they go out with the next chunk, or with the summary
         self._pending_records: list[tuple[bytes, Any]] = []
         self.message_count = 0  # messages on disk
@@ -186,7 +202,7 @@ class _McapFile:
         self._reset_chunk()
         header = RecordBuilder()
         header.write(MAGIC)
-        Header(PROFILE, LIBRARY).write(header)
+        Header(profile, library).write(header)
         try:
             self._append(header.end())
         except OSError:
@@ -225,15 +241,16 @@ class _McapFile:
         ratio = self._compressed_bytes / self._raw_bytes if self._raw_bytes else 1.0
         return self.size + int(self._chunk.count * ratio)
 
-    def add_schema(self, name: str, data: bytes) -> int:
-        schema = Schema(id=len(self.schemas) + 1, data=data, encoding=SCHEMA_ENCODING, name=name)
+    def add_schema(self, name: str, data: bytes, encoding: str = SCHEMA_ENCODING) -> int:
+        schema = Schema(id=len(self.schemas) + 1, data=data, encoding=encoding, name=name)
         self.schemas[schema.id] = schema
         self.schema_ids[name] = schema.id
         self._chunk.add_record(schema)
         return schema.id
 
-    def add_channel(self, topic: str, schema_id: int, metadata: dict[str, str]) -> int:
-        channel = Channel(id=len(self.channels) + 1, topic=topic, message_encoding=MESSAGE_ENCODING,
+    def add_channel(self, topic: str, schema_id: int, metadata: dict[str, str],
+                    message_encoding: str = MESSAGE_ENCODING) -> int:
+        channel = Channel(id=len(self.channels) + 1, topic=topic, message_encoding=message_encoding,
                           metadata=dict(metadata), schema_id=schema_id)
         self.channels[channel.id] = channel
         self.channel_ids[topic] = channel.id
@@ -262,6 +279,25 @@ class _McapFile:
         data = out.end()
         self._pending_records.append((data, lambda offset: MetadataIndex(offset, len(data), name)))
 
+    def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str, data: bytes) -> None:
+        """An Attachment record, written before the next chunk (or with the summary)."""
+        out = RecordBuilder()
+        Attachment(create_time=create_time, log_time=log_time, name=name, media_type=media_type,
+                   data=data).write(out)
+        record = out.end()
+        self._pending_records.append((record, lambda offset: AttachmentIndex(
+            offset, len(record), log_time, create_time, len(data), name, media_type)))
+
+    def closing_metadata(self) -> list[tuple[str, dict[str, str]]]:
+        """(name, metadata) of the Metadata records every finished file carries, written by finish() after
+        the last chunk, from what the file holds then.
+
+        A recovered file is finished by the same finish(), so it carries them too; recover() does not
+        copy a record of one of these names from its input (the names do not depend on the content).
+        None yet.
+        """
+        return []
+
     def _take_pending(self, start: int) -> tuple[list[bytes], list[Any]]:
         """The pending records as bytes to write at offset start, and their index records."""
         parts, indexes = [], []
@@ -273,7 +309,8 @@ class _McapFile:
 
     def _count_indexes(self, indexes: list[Any]) -> None:
         self._pending_records = []
-        self._metadata_indexes += indexes
+        for index in indexes:
+            (self._metadata_indexes if isinstance(index, MetadataIndex) else self._attachment_indexes).append(index)
 
     # -------------------------------------------------------------- disk
 
@@ -316,8 +353,8 @@ class _McapFile:
             raise
 
     def flush_chunk(self) -> None:
-        """Write the pending Metadata records, the open chunk and its message indexes (nothing if the
-        chunk holds no message).
+        """Write the pending Metadata and Attachment records, the open chunk and its message indexes
+        (nothing if the chunk holds no message).
 
         On OSError the open chunk's messages and those records are gone (pending_messages
         tells how many messages there were before the call) and the file ends at the
@@ -380,11 +417,15 @@ class _McapFile:
     def discard_chunk(self) -> None:
         self._reset_chunk()
 
-    def finish(self) -> None:
-        """Write the open chunk, the pending Metadata records, DataEnd, the summary, the footer and the
-        closing magic; close."""
+    def finish(self, sync: bool = False) -> None:
+        """Write the open chunk, the pending and closing Metadata records, DataEnd, the summary, the footer
+        and the closing magic; close. sync: fsync before closing."""
         self.flush_chunk()
+        pending = list(self._pending_records)
+        for name, metadata in self.closing_metadata():
+            self.add_metadata(name, metadata)
         records, record_indexes = self._take_pending(self.size)
+        self._pending_records = pending  # a finish that fails and is tried again writes the closing ones once
         records_data = b"".join(records)
         data_end = RecordBuilder()
         DataEnd(data_section_crc=0).write(data_end)
@@ -399,10 +440,12 @@ class _McapFile:
             groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
                                         group_length=summary.count - begin))
 
-        metadata_indexes = self._metadata_indexes + record_indexes
+        metadata_indexes = self._metadata_indexes + [i for i in record_indexes if isinstance(i, MetadataIndex)]
+        attachment_indexes = self._attachment_indexes + [i for i in record_indexes
+                                                         if isinstance(i, AttachmentIndex)]
         stats = Statistics(
             message_count=self.message_count, schema_count=len(self.schemas), channel_count=len(self.channels),
-            attachment_count=0, metadata_count=len(metadata_indexes),
+            attachment_count=len(attachment_indexes), metadata_count=len(metadata_indexes),
             chunk_count=len(self._chunk_indexes),
             message_start_time=self._start_time, message_end_time=self._end_time,
             channel_message_counts=dict(self._channel_counts),
@@ -411,7 +454,7 @@ class _McapFile:
         group(Opcode.CHANNEL, list(self.channels.values()))
         group(Opcode.STATISTICS, [stats])
         group(Opcode.CHUNK_INDEX, self._chunk_indexes)
-        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.ATTACHMENT_INDEX, attachment_indexes)
         group(Opcode.METADATA_INDEX, metadata_indexes)
         summary_offset_start = summary_start + summary.count
         for offset in groups:
@@ -424,6 +467,8 @@ class _McapFile:
         # records, DataEnd, summary, footer and magic in one write: all there, or the file ends at its last chunk
         self._append_or_cut(records_data + data_end.end() + summary_data + footer.end() + MAGIC)
         self._count_indexes(record_indexes)
+        if sync:
+            os.fsync(self._fd)
         self.abort()
 
     def abort(self) -> None:

@@ -73,8 +73,10 @@ def test_truncated_file_is_recovered_into_a_finalised_one(recording, tmp_path):
     assert got == [(t, log) for t, log, _ in full[: len(got)]]
     again = ReadReport(str(fixed))
     assert len(list(read_messages(fixed, report=again))) == report.messages and again.complete
-    with pytest.raises(RecordingError, match="overwrite"):
-        recover(fixed, fixed)
+    before = fixed.read_bytes()
+    in_place = recover(fixed)  # in place: finalised and sound, so left as it is
+    assert not in_place.rewritten and in_place.messages == report.messages and fixed.read_bytes() == before
+    assert "finalised and intact, left as it was" in in_place.summary()
 
 
 @pytest.mark.parametrize("where", ["compressed data", "compression name"])
