@@ -43,7 +43,10 @@ record (topic -> sequence number); Statistics count them (they are in the file),
 of one recording are read one after another.
 
 While a file is open the recorder holds an exclusive advisory lock on it (``flock``), so
-that :func:`..reader.recover_unfinished` never touches another recorder's open file.
+that :func:`..reader.recover_unfinished` never touches another recorder's open file. A
+file that fails before any message of its own reached the disk is removed (it would only
+be an empty file eating the space that is left), and :meth:`McapRecorder.retry` starts no
+file while the file system has less free space than a chunk and the summary need.
 """
 
 from __future__ import annotations
@@ -97,6 +100,8 @@ except ImportError:  # pragma: no cover
 LIBRARY = f"gear_dynamics_ros McapRecorder (mcap-python {_MCAP_VERSION} records)"
 #: the Metadata record naming a file's copies of latched messages: topic -> sequence number of the copy
 LATCHED_COPIES = "gear_dynamics_ros.latched_copies"
+#: bytes the summary of a file needs beyond its schemas and channels (statistics, indexes, footer), roughly
+_SUMMARY_RESERVE = 4096
 
 
 def normalise_topic(topic: str) -> str:
@@ -231,6 +236,11 @@ class _McapFile:
     def pending_own(self) -> int:
         """Messages of the open chunk that are not copies of latched ones."""
         return self.pending_messages - self.pending_copies
+
+    @property
+    def own_messages(self) -> int:
+        """Messages on disk that are not copies of latched ones."""
+        return self.message_count - self.copies
 
     @property
     def chunk_start_time(self) -> int:
@@ -697,6 +707,10 @@ class McapRecorder:
                 return False
             if self._healthy and self._file is not None:
                 return True
+            short = self._space_shortfall()
+            if short:
+                self._fail(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)), short, lost=0)
+                return False
             if self._open_next():
                 self._healthy = True
                 return True
@@ -749,6 +763,22 @@ class McapRecorder:
             copies[entry.topic] = str(sequence)
         if copies:
             f.add_metadata(LATCHED_COPIES, copies)
+
+    def _space_shortfall(self) -> str | None:
+        """Why a new file should not be started now (less free space than a chunk and the summary need), or
+        None; None also where free space cannot be told (the file is then tried)."""
+        try:
+            st = os.statvfs(self._directory)
+        except OSError:
+            return None
+        free = st.f_bavail * st.f_frsize
+        registered = sum(len(e.definition) + len(e.topic) + sum(len(k) + len(v) for k, v in e.metadata.items())
+                         for e in self._topics.values())
+        needed = self._chunk_size + 2 * registered + _SUMMARY_RESERVE  # schemas and channels: chunk and summary
+        if free >= needed:
+            return None
+        return (f"starting a new file in {str(self._directory)!r}: {free} bytes free, a file needs at least "
+                f"{needed} (one chunk and the summary); no file started")
 
     def _split_due(self, f: _McapFile, log_time: int) -> bool:
         if self._split_size and f.estimated_size >= self._split_size:
@@ -810,7 +840,17 @@ class McapRecorder:
         reason = err.strerror or str(err)
         f = self._file
         kept = ""
-        if f is not None:
+        if f is not None and f.own_messages == 0:
+            # nothing of its own reached the disk: an empty file would only eat the space that is left
+            f.abort()
+            try:
+                os.unlink(f.path)
+                self._files.remove(str(f.path))
+                kept = f"; {str(f.path)!r}, which had no message on disk yet, was removed"
+            except (OSError, ValueError):
+                self._closed_bytes += f.size
+            self._file = None
+        elif f is not None:
             # the file already ends at its last complete chunk: finish it there if the summary still fits
             f.discard_chunk()
             try:
