@@ -1,8 +1,29 @@
+import os
+import subprocess
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.install import install
 
 PACKAGE = "gear_dynamics_ros"
+
+
+class InstallAndCompile(install):
+    """``setup.py install`` (what a plain ``colcon build`` runs), then the numba kernels compiled in the
+    installed copy: numba caches a kernel next to its source file, so the cache made for the source tree
+    (scripts/bootstrap.sh) does not serve the installed one, whose first start would otherwise compile
+    for minutes. GEAR_DYNAMICS_SKIP_COMPILE=1 leaves it to the first start."""
+
+    def run(self):
+        super().run()
+        if os.environ.get("GEAR_DYNAMICS_SKIP_COMPILE") == "1":
+            return
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [self.install_lib,
+                                                                        os.environ.get("PYTHONPATH")])))
+        # run from the installed tree, so that this copy (not the source tree) is the one imported
+        subprocess.run([sys.executable, "-m", f"{PACKAGE}.solver.warmup"], cwd=self.install_lib, env=env,
+                       check=True)
 
 setup(
     name=PACKAGE,
@@ -16,6 +37,7 @@ setup(
     ],
     install_requires=["setuptools"],
     zip_safe=False,
+    cmdclass={"install": InstallAndCompile},
     maintainer="gear_dynamics_ros maintainers",
     description="Two-stage planetary gear train with backlash: virtual vibration sensor and bifurcation workbench",
     license="Apache-2.0",

@@ -338,6 +338,13 @@ def cmd_regime_map(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_warmup(args: argparse.Namespace) -> int:
+    from .solver.warmup import main as warmup
+
+    warmup()
+    return 0
+
+
 def cmd_live(args: argparse.Namespace) -> int:
     from .nodes.live import run_live
 
@@ -475,6 +482,9 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a sim_node parameter")
     live.add_argument("--json", action="store_true", help="print the summary as JSON")
     live.set_defaults(func=cmd_live)
+    warm = sub.add_parser("warmup", help="compile the numba kernels of this install now (a node's or a run's first "
+                                         "start would otherwise compile them: about 1-2 minutes)")
+    warm.set_defaults(func=cmd_warmup)
 
     cls = sub.add_parser("classify", help="print the motion class as one JSON object")
     _common(cls)

@@ -65,6 +65,7 @@ from ..model.parameters import (
 from ..sensor.accelerometer import AccelerometerSpec
 from ..sensor.chain import SensorChain
 from ..solver.stepper import MeshStepper
+from ..solver.warmup import prepare_kernels
 from . import messages
 from .diagnostics import CpuShare, diagnostic_array, make_status
 from .parameter_gate import CommandLineParameters, ParameterGate, spec_descriptor
@@ -102,6 +103,8 @@ class SimNode(Node):
                                    node_kwargs.get("namespace", ""), extra_floats=["input_speed"])
         self._gate.log_note = "; the simulation continues unchanged"
         super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
+        # every kernel loaded (or compiled, said at once) before the clock starts: the first batch drops nothing
+        prepare_kernels(self.get_logger().warn, self.get_logger().info)
         preset = read_parameter_file(default_preset_path("paper"))
         values = self._gate.declare(self, defaults={s.name: preset[s.name] for s in PARAMETER_SPECS})
         self._params: GearTrainParameters = validate({s.name: values[s.name] for s in PARAMETER_SPECS})

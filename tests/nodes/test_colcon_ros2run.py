@@ -13,6 +13,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -21,6 +22,8 @@ from .conftest import ROOT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
+#: the first message of a node's first start after a build or set-up, from its launch (s)
+FIRST_MESSAGE_S = 10.0
 SKIP_DIRS = {".venv", ".git", "build", "install", "log", "__pycache__", "docs", ".pytest_cache", "recordings"}
 
 
@@ -32,9 +35,11 @@ def workspace(tmp_path_factory) -> Path:
     colcon = Path(sys.executable).with_name("colcon")
     env = dict(os.environ)
     env["PATH"] = f"{colcon.parent}{os.pathsep}{env.get('PATH', '')}"
+    start = time.monotonic()
     r = subprocess.run([str(colcon), "build", "--packages-select", "gear_dynamics_ros"], cwd=ws, env=env,
-                       capture_output=True, text=True, timeout=300, check=False)
+                       capture_output=True, text=True, timeout=600, check=False)
     assert r.returncode == 0, r.stdout + r.stderr
+    print(f"colcon build, the kernels' compile included: {time.monotonic() - start:.1f} s")
     return ws / "install" / "gear_dynamics_ros"
 
 
@@ -67,10 +72,20 @@ def test_ros2run_lookup_starts_the_node_and_data_arrives(workspace, launch, ros_
     assert prefix == workspace
     exe = prefix / "lib" / "gear_dynamics_ros" / "sim_node"
     assert os.access(exe, os.X_OK)
+    site = next(workspace.glob("lib/python3*/site-packages")) / "gear_dynamics_ros"
+    for module in ("solver/kernel", "sensor/kernels"):  # compiled by the build (setup.py's install step)
+        assert list((site / module).parent.glob(f"__pycache__/{Path(module).name}.*.nbi")), module
+    started = time.monotonic()
     sim, probe = launch(command=[str(exe)], env=env)
-    # a fresh install compiles the numba kernels once (cached afterwards): allow for it; that took 60-110 s on
-    # this machine, more than 120 s on a loaded day
-    probe.spin_until(lambda: probe.sample_count() > 5000, 480, "5000 samples from the colcon-installed node", sim)
+    probe.spin_until(lambda: probe.samples, FIRST_MESSAGE_S + 20, "the first message of the colcon-installed node",
+                     sim)
+    first = time.monotonic() - started
+    print(f"first mesh_displacement message {first:.2f} s after the launch of the colcon-installed node")
+    assert first < FIRST_MESSAGE_S, f"first message after {first:.1f} s"
+    assert "not compiled yet" not in sim.stderr()
+    probe.spin_until(lambda: probe.sample_count() > 5000, 60, "5000 samples from the colcon-installed node", sim)
+    diag = probe.wait_diagnostics(lambda d: True, sim, "diagnostics")
+    assert diag["dropped_samples"] == "0" and diag["skips"] == "0", diag  # nothing loaded after the clock started
     assert probe.descriptions and probe.descriptions[-1]["columns"][1] == "x_s1p1"
     imported = subprocess.run([sys.executable, "-c", "import gear_dynamics_ros; print(gear_dynamics_ros.__file__)"],
                               env=env, capture_output=True, text=True, check=True, cwd=workspace).stdout
