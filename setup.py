@@ -49,6 +49,7 @@ setup(
             "replay = gear_dynamics_ros.nodes.replay:main",
             "analysis_node = gear_dynamics_ros.nodes.analysis_node:main",
             "recorder_node = gear_dynamics_ros.nodes.recorder_node:main",
+            "view_node = gear_dynamics_ros.nodes.view_node:main",
         ],
     },
 )
