@@ -348,7 +348,8 @@ def cmd_warmup(args: argparse.Namespace) -> int:
 def cmd_live(args: argparse.Namespace) -> int:
     from .nodes.live import run_live
 
-    return run_live(args.config, args.seconds, args.record_dir, args.set, args.json)
+    return run_live(args.config, args.seconds, args.record_dir, args.set, args.json,
+                    view_port=args.view_port if args.view else None)
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -481,6 +482,11 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--record-dir", default="recordings", help="where the MCAP files go")
     live.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a sim_node parameter")
     live.add_argument("--json", action="store_true", help="print the summary as JSON")
+    live.add_argument("--view", action="store_true",
+                      help="also view_node: a live view for Foxglove (prints 'view: ws://127.0.0.1:PORT' once data "
+                           "flows; docs/live-view.md)")
+    live.add_argument("--view-port", type=int, default=8765, metavar="PORT",
+                      help="TCP port of the view on 127.0.0.1 (0: any free port)")
     live.set_defaults(func=cmd_live)
     warm = sub.add_parser("warmup", help="compile the numba kernels of this install now (a node's or a run's first "
                                          "start would otherwise compile them: about 1-2 minutes)")

@@ -1,5 +1,5 @@
 """``gear-dynamics live``: sim_node, analysis_node and recorder_node for a bounded run, recorded to MCAP, then
-summarised.
+summarised; with ``--view``, view_node too (a live view in Foxglove, docs/live-view.md).
 
 The main job of the README. The nodes run as separate processes on one
 ROS_DOMAIN_ID (the caller's, or a random one with localhost-only discovery so a
@@ -162,9 +162,71 @@ def sim_node_overrides(params_file: Path, sets: list[str]) -> list[str]:
     return args
 
 
-def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str], as_json: bool = False) -> int:
+def _view_url(procs: dict[str, subprocess.Popen], logs: Path) -> str | None:
+    """view_node's URL once it streams (its log says so), else None; "" without a view."""
+    if "view_node" not in procs:
+        return ""
+    from .view_node import streaming_url
+
+    return streaming_url((logs / "view_node.log").read_bytes())
+
+
+def _wait_then_run(procs: dict[str, subprocess.Popen], record: Path, before: set[Path], logs: Path,
+                   seconds: float) -> None:
+    """Wait until the stream reaches the recording, analysis_node (and view_node), then run for seconds;
+    RuntimeError if a node exits or the stream is not everywhere within START_UP_LIMIT_S."""
+    # the run's seconds count from when the stream reaches the file and analysis_node has it too (start-up,
+    # the 800-period transient and discovery take a few seconds, more on a loaded machine; discovery may
+    # reach the two subscribers seconds apart, and a late analysis_node would miss its spectrum window)
+    from .analysis_node import STREAM_RECEIVED
+
+    started = None
+    recorded = False
+    waiting: list[str] = []
+    deadline = time.monotonic() + START_UP_LIMIT_S
+    while time.monotonic() < deadline:
+        dead = [n for n, p in procs.items() if p.poll() is not None]
+        if dead:
+            raise RuntimeError(f"{', '.join(dead)} exited early; see {logs}")
+        if started is None:
+            new = set(record.glob("*.mcap")) - before
+            recorded = recorded or any(f.stat().st_size > STREAMING_BYTES for f in new)
+            view = _view_url(procs, logs)
+            waiting = [name for name, ready in (
+                ("the recording", recorded),
+                ("analysis_node", STREAM_RECEIVED.encode() in (logs / "analysis_node.log").read_bytes()),
+                ("view_node", view is not None)) if not ready]
+            if not waiting:
+                started = time.monotonic()
+                deadline = started + seconds
+                if view:
+                    print(f"view: {view}", flush=True)
+        time.sleep(0.1)
+    if started is None:
+        silent = [n for n in procs if not (logs / f"{n}.log").stat().st_size]
+        hint = f" ({', '.join(silent)} logged nothing: still starting)" if silent else ""
+        raise RuntimeError(f"no stream reached {' or '.join(waiting)} within {START_UP_LIMIT_S:g} s{hint}; see {logs}")
+
+
+def _stop(procs: dict[str, subprocess.Popen]) -> None:
+    """SIGINT to each node, the source first, the recorder last (a node that does not exit in 30 s is killed)."""
+    for name in ("sim_node", "analysis_node", "view_node", "recorder_node"):
+        p = procs.get(name)
+        if p is not None and p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str], as_json: bool = False,
+             view_port: int | None = None) -> int:
+    """The run; view_port: also view_node, serving on 127.0.0.1:view_port (0: any free port), None: no view."""
     if not seconds > 0:
         raise ParameterError(f"--seconds = {seconds!r}: allowed: > 0")
+    if view_port is not None and not 0 <= view_port <= 65535:
+        raise ParameterError(f"--view-port = {view_port!r}: allowed: 0 to 65535 (0: any free port)")
     params = Path(params_file) if params_file else default_preset_path("paper")
     if not params.is_file():
         raise ParameterError(f"--config {str(params)!r}: no such file")
@@ -191,48 +253,20 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
     before = set(record.glob("*.mcap"))
     logs = record / "ros_log"
     logs.mkdir(exist_ok=True)
-    print(f"gear-dynamics live: sim_node + analysis_node + recorder_node for {seconds:g} s on ROS_DOMAIN_ID "
+    print(f"gear-dynamics live: sim_node + analysis_node + recorder_node{' + view_node' * (view_port is not None)} "
+          f"for {seconds:g} s on ROS_DOMAIN_ID "
           f"{env['ROS_DOMAIN_ID']}, parameters {params}, recording to {record}", flush=True)
     recorder = _start("recorder_node", params, ["-p", f"record_dir:={record}", "-p", "record:=true"], env,
                       logs / "recorder_node.log")
     analysis = _start("analysis_node", params, ["-p", "record:=false"], env, logs / "analysis_node.log")
     sim = _start("sim_node", params, extra, env, logs / "sim_node.log")
     procs = {"sim_node": sim, "analysis_node": analysis, "recorder_node": recorder}
+    if view_port is not None:
+        procs["view_node"] = _start("view_node", params, ["-p", f"port:={view_port}"], env, logs / "view_node.log")
     try:
-        # the run's seconds count from when the stream reaches the file and analysis_node has it too (start-up,
-        # the 800-period transient and discovery take a few seconds, more on a loaded machine; discovery may
-        # reach the two subscribers seconds apart, and a late analysis_node would miss its spectrum window)
-        from .analysis_node import STREAM_RECEIVED
-
-        analysis_log = logs / "analysis_node.log"
-        started = None
-        recorded = False
-        deadline = time.monotonic() + START_UP_LIMIT_S
-        while time.monotonic() < deadline:
-            dead = [n for n, p in procs.items() if p.poll() is not None]
-            if dead:
-                raise RuntimeError(f"{', '.join(dead)} exited early; see {logs}")
-            if started is None:
-                new = set(record.glob("*.mcap")) - before
-                recorded = recorded or any(f.stat().st_size > STREAMING_BYTES for f in new)
-                if recorded and STREAM_RECEIVED.encode() in analysis_log.read_bytes():
-                    started = time.monotonic()
-                    deadline = started + seconds
-            time.sleep(0.1)
-        if started is None:
-            silent = [n for n in procs if not (logs / f"{n}.log").stat().st_size]
-            hint = f" ({', '.join(silent)} logged nothing: still starting)" if silent else ""
-            where = "analysis_node" if recorded else "the recording"
-            raise RuntimeError(f"no stream reached {where} within {START_UP_LIMIT_S:g} s{hint}; see {logs}")
+        _wait_then_run(procs, record, before, logs, seconds)
     finally:
-        for name in ("sim_node", "analysis_node", "recorder_node"):  # the source first, the recorder last
-            p = procs[name]
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-                try:
-                    p.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+        _stop(procs)
     codes = {n: p.returncode for n, p in procs.items()}
     new = sorted(set(record.glob("*.mcap")) - before, key=lambda p: p.stat().st_mtime)
     if not new:
