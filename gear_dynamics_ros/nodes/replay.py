@@ -111,6 +111,7 @@ class ReplayNode:
 
         self.node = rclpy.create_node(NODE_NAME, context=context)
         self.log = self.node.get_logger()
+        self.channels = list(channels)  # the recording's channels being played
         self.publishers: dict[int, Any] = {}
         self.latched: set[int] = set()
         by_topic: dict[str, Any] = {}
@@ -224,6 +225,79 @@ def _error(text: str) -> int:
     return 2
 
 
+def _open(options: argparse.Namespace) -> tuple[Any, Any]:
+    """(the recording, its scan of the wanted topics); RecordingError if unreadable, a warning if truncated."""
+    from ..recording.errors import RecordingError
+    from ..recording.reader import McapRecording
+
+    recording = McapRecording(options.file)
+    scan = recording.scan(options.topics)
+    if scan.report.unreadable_bytes or not scan.report.finalised:
+        print(f"replay: warning: {scan.report.describe()}; playing what is readable", file=sys.stderr)
+    if not scan.channels:
+        wanted = f" on {', '.join(options.topics)}" if options.topics else ""
+        raise RecordingError(f"{options.file}: no readable messages{wanted}")
+    return recording, scan
+
+
+def _playable(scan: Any, file: str) -> list[Any]:
+    """The scanned channels whose message types are installed (the others skipped, with a warning each)."""
+    from ..recording.errors import RecordingError
+    from ..recording.reader import message_type
+
+    playable, skipped = [], []
+    for info in scan.channels.values():
+        try:
+            message_type(info, file)
+            playable.append(info)
+        except RecordingError as err:
+            skipped.append(err.problem)
+    for text in skipped:
+        print(f"replay: warning: skipping {text}", file=sys.stderr)
+    if not playable:
+        raise RecordingError(f"{file}: none of its topics can be played ({'; '.join(skipped)})")
+    return playable
+
+
+def _wait_before_playing(ros: ReplayNode, options: argparse.Namespace, stopped: Callable[[], bool]) -> None:
+    """--wait-for-subscribers, then --delay (both end early on a signal)."""
+    deadline = time.monotonic() + options.wait_for_subscribers
+    while options.wait_for_subscribers and not ros.all_matched() and time.monotonic() < deadline:
+        if stopped():
+            return
+        time.sleep(0.01)
+    if options.wait_for_subscribers and not ros.all_matched():
+        ros.log.warning(f"not every topic has a subscriber after {options.wait_for_subscribers:g} s; playing anyway")
+    end = time.monotonic() + options.delay
+    while time.monotonic() < end and not stopped():
+        time.sleep(min(0.05, end - time.monotonic()))
+
+
+def _play(recording: Any, scan: Any, ros: ReplayNode, options: argparse.Namespace,
+          stopped: Callable[[], bool]) -> int:
+    """Play (and loop) the playable channels; 0, or 2 for an offset beyond the end."""
+    playable = ros.channels
+    first_ns = min(scan.first_log_time[info.id] for info in playable)
+    span = (max(scan.last_log_time[info.id] for info in playable) - first_ns) / 1e9
+    if options.start_offset > span:
+        return _error(f"--start-offset {options.start_offset:g} s is beyond the end of the recording "
+                      f"({span:.3f} s of log time)")
+    player = Player(recording, ros, options.topics, options.rate, options.start_offset, options.clock, stopped)
+    ros.log.info(f"playing {options.file}: it holds {sum(scan.message_counts[i.id] for i in playable)} messages "
+                 f"on {len(playable)} topics over {span:.3f} s; from {options.start_offset:g} s at rate "
+                 f"{options.rate:g}" + (", looping" if options.loop else ""))
+    start = time.monotonic()
+    while not stopped():
+        finished = player.play_once(first_ns)
+        if not finished or not options.loop:
+            break
+    if not stopped():
+        ros.wait_for_acks()
+    ros.log.info(f"{'interrupted' if stopped() else 'done'}: published {player.published} messages in "
+                 f"{time.monotonic() - start:.3f} s")
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
     """Play the file; returns the exit status (0 done or interrupted, 2 bad arguments or file)."""
     import rclpy
@@ -231,102 +305,47 @@ def main(args: list[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
-    from ..recording.errors import RecordingError
-    from ..recording.reader import McapRecording
-
-    argv = list(sys.argv if args is None else ["replay", *args])
     from ..model.parameters import ParameterError
+    from ..recording.errors import RecordingError
     from .parameter_gate import CommandLineParameters
 
+    argv = list(sys.argv if args is None else ["replay", *args])
     try:  # a bad --params-file is one line here (rcl's own parser raises a traceback)
         CommandLineParameters.from_args(argv)
     except ParameterError as err:
         return _error(str(err))
-    parser = build_parser()
-    options = parser.parse_args(remove_ros_args(argv)[1:])
+    options = build_parser().parse_args(remove_ros_args(argv)[1:])
     problem = _check(options)
     if problem:
         return _error(problem)
     try:
-        recording = McapRecording(options.file)
-        scan = recording.scan(options.topics)
+        recording, scan = _open(options)
     except RecordingError as err:
         return _error(str(err))
-    if scan.report.unreadable_bytes or not scan.report.finalised:
-        print(f"replay: warning: {scan.report.describe()}; playing what is readable", file=sys.stderr)
-    if not scan.channels:
-        wanted = f" on {', '.join(options.topics)}" if options.topics else ""
-        return _error(f"{options.file}: no readable messages{wanted}")
-
     stop: dict[str, int | None] = {"signal": None}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop["signal"] = signum
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, lambda signum, _frame: stop.update(signal=signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
     context = Context()
     ros = None
-    status = 0
     try:
         rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
-        playable = []
-        skipped = []
-        from ..recording.reader import message_type
-
-        for info in scan.channels.values():
-            try:
-                message_type(info, options.file)
-                playable.append(info)
-            except RecordingError as err:
-                skipped.append(err.problem)
-        for text in skipped:
-            print(f"replay: warning: skipping {text}", file=sys.stderr)
-        if not playable:
-            return _error(f"{options.file}: none of its topics can be played ({'; '.join(skipped)})")
-        ros = ReplayNode(context, playable, options.qos_from_file, options.clock is not None)
+        ros = ReplayNode(context, _playable(scan, options.file), options.qos_from_file, options.clock is not None)
 
         def stopped() -> bool:
             return stop["signal"] is not None or not context.ok()
 
-        deadline = time.monotonic() + options.wait_for_subscribers
-        while options.wait_for_subscribers and not ros.all_matched() and time.monotonic() < deadline:
-            if stopped():
-                break
-            time.sleep(0.01)
-        if options.wait_for_subscribers and not ros.all_matched():
-            ros.log.warning(f"not every topic has a subscriber after {options.wait_for_subscribers:g} s; playing anyway")
-        end = time.monotonic() + options.delay
-        while time.monotonic() < end and not stopped():
-            time.sleep(min(0.05, end - time.monotonic()))
-        first_ns = min(scan.first_log_time[info.id] for info in playable)
-        span = (max(scan.last_log_time[info.id] for info in playable) - first_ns) / 1e9
-        if options.start_offset > span:
-            return _error(f"--start-offset {options.start_offset:g} s is beyond the end of the recording "
-                          f"({span:.3f} s of log time)")
-        player = Player(recording, ros, options.topics, options.rate, options.start_offset, options.clock, stopped)
-        ros.log.info(f"playing {options.file}: it holds {sum(scan.message_counts[i.id] for i in playable)} messages "
-                     f"on {len(playable)} topics over {span:.3f} s; from {options.start_offset:g} s at rate "
-                     f"{options.rate:g}" + (", looping" if options.loop else ""))
-        start = time.monotonic()
-        while not stopped():
-            finished = player.play_once(first_ns)
-            if not finished or not options.loop:
-                break
-        if not stopped():
-            ros.wait_for_acks()
-        how = "interrupted" if stop["signal"] is not None else "done"
-        ros.log.info(f"{how}: published {player.published} messages in {time.monotonic() - start:.3f} s")
+        _wait_before_playing(ros, options, stopped)
+        return 0 if stopped() else _play(recording, scan, ros, options, stopped)
     except KeyboardInterrupt:
-        pass
+        return 0
     except RecordingError as err:
-        status = _error(str(err))
+        return _error(str(err))
     finally:
         if ros is not None:
             ros.destroy()
         rclpy.try_shutdown(context=context)
         for s, handler in previous.items():
             signal.signal(s, handler)
-    return status
 
 
 if __name__ == "__main__":
