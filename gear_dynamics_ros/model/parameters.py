@@ -51,6 +51,8 @@ class ParameterSpec:
             return self.allowed_text
         if self.kind == "bool":
             return "true or false"
+        if self.choices and self.kind == "str":
+            return "one of " + ", ".join(repr(c) for c in self.choices)
         parts = []
         if self.kind.endswith("[]"):
             parts.append(f"a list of {self.kind[:-2]} with one entry per {self.length[:-1]}")

@@ -145,6 +145,7 @@ class AnalysisNode(McapRecording, Node):
 
     def __init__(self, *, command_line: CommandLineParameters | None = None, **node_kwargs: Any) -> None:
         self._gate = ParameterGate(NODE_NAME, [*SETTINGS, *NODE_SPECS], command_line, node_kwargs.get("namespace", ""))
+        self._gate.read_only_note = " (it fixes the recording's files)"
         super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
         values = self._gate.declare(self)
         settings = AnalysisSettings().replace(**{s.name: values[s.name] for s in SETTINGS})

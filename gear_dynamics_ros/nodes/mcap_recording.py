@@ -19,7 +19,6 @@ holds, and logs a line for each.
 
 from __future__ import annotations
 
-import math
 import queue
 import threading
 import time
@@ -46,20 +45,6 @@ RECORD_PREFIX = "gear_dynamics"
 RECORD_BACKLOG_BYTES = 64 * 1024 * 1024
 COMPRESSIONS = ("zstd", "none")
 
-#: name -> (default, kind, unit, description, low, high, runtime)
-RECORD_PARAMETERS: dict[str, tuple[Any, str, str, str, float | None, float | None, bool]] = {
-    "record": (True, "bool", "", "record the package's topics, the inputs and /diagnostics to MCAP",
-               None, None, True),
-    "record_dir": ("./recordings", "str", "", "directory of the MCAP files (created if missing)", None, None, False),
-    "record_split_size_mb": (0.0, "float", "MB", "start a new file after this many MB (10^6 bytes); 0 = never",
-                             0.0, 1e6, False),
-    "record_split_duration_s": (0.0, "float", "s", "start a new file after this much wall time; 0 = never",
-                                0.0, 1e6, False),
-    "record_compression": ("zstd", "str", "", "chunk compression of the MCAP files: 'zstd' or 'none'",
-                           None, None, False),
-}
-
-
 #: the recording parameters of recorder_node and analysis_node
 RECORD_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("record", "bool", "", "record the package's topics, the inputs and /diagnostics to MCAP",
@@ -79,40 +64,6 @@ def type_name(msg_type: type) -> str:
     """'std_msgs/msg/Float64MultiArray' of a message class."""
     module = msg_type.__module__.split(".")[0]
     return f"{module}/msg/{msg_type.__name__}"
-
-
-def read_only_refusal(name: str) -> str:
-    """Why a change of a recording parameter fixed at start-up is refused."""
-    return f"{name} is read-only at runtime (it fixes the recording's files); restart the node with the new value"
-
-
-def allowed_text(name: str, spec: tuple) -> str:
-    """What a parameter of a (default, kind, unit, description, low, high, runtime) table allows, in words."""
-    _default, kind, unit, _, low, high, _ = spec
-    if kind == "bool":
-        return "true or false"
-    if name == "record_compression":
-        return " or ".join(repr(c) for c in COMPRESSIONS)
-    if kind == "str":
-        return "a directory path"
-    return f"a float in [{low:g}, {high:g}] {unit}".rstrip()
-
-
-def check_value(name: str, value: Any, spec: tuple) -> str | None:
-    """None if value suits the parameter, else the refusal naming it, the value and what is allowed."""
-    _, kind, unit, _, low, high, _ = spec
-    allowed = allowed_text(name, spec)
-    if kind == "bool":
-        return None if isinstance(value, bool) else f"{name} = {value!r}: allowed: true or false"
-    if name == "record_compression":
-        return None if value in COMPRESSIONS else f"{name} = {value!r}: allowed: {allowed}"
-    if kind == "str":
-        return None if isinstance(value, str) and value else f"{name} = {value!r}: allowed: {allowed}"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        return f"{name} = {value!r}: allowed: {allowed}"
-    if not low <= value <= high:
-        return f"{name} = {value!r} {unit}: out of range; allowed: {allowed}"
-    return None
 
 
 class _BackgroundWriter:

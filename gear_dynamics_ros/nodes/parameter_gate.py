@@ -157,13 +157,12 @@ class ParameterGate:
                  namespace: str = "", extra_floats: Iterable[str] = ()) -> None:
         self.command_line = command_line or CommandLineParameters()
         self.fqn = self.command_line.fqn(name, namespace)
-        specs = list(specs)
-        self.specs: dict[str, ParameterSpec] = {s.name: s for s in specs if not isinstance(s, str)}
-        self.float_names = frozenset([*float_names(self.specs.values()), *extra_floats,
-                                      *(s for s in specs if isinstance(s, str))])
+        self.specs: dict[str, ParameterSpec] = {s.name: s for s in specs}
+        self.float_names = frozenset([*float_names(self.specs.values()), *extra_floats])
         self.refused = 0
         self.last_refused = "none"
         self.log_note = ""  # appended to each refusal in the log (what the node does about it)
+        self.read_only_note = ""  # why a read-only parameter is (said when a change is refused)
         self._node: Any = None
         self._syncing = False
         self._on_refuse: Callable[[str], None] | None = None
@@ -258,7 +257,7 @@ class ParameterGate:
                 continue  # rclpy's own (use_sim_time, ...) and those the node checks itself
             desc = node.describe_parameter(p.name)
             if desc.read_only:
-                return f"{p.name} is read-only at runtime; restart the node with the new value"
+                return f"{p.name} is read-only at runtime{self.read_only_note}; restart the node with the new value"
             reason = type_refusal(p, desc.type) or refusal(spec, p.value)
             if reason:
                 return reason

@@ -33,7 +33,6 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -42,20 +41,16 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from ..model.parameters import ParameterError
 from . import messages
-from .descriptors import descriptor, type_refusal
+from .diagnostics import CpuShare, diagnostic_array, make_status
 from .mcap_recording import (
     DATA_QOS,
     DEFAULT_QOS,
     IN_DATA_QOS,
     LATCHED_QOS,
-    RECORD_PARAMETERS,
     RECORD_RETRY_S,
+    RECORD_SPECS,
     McapRecording,
-    allowed_text,
-    check_value,
-    read_only_refusal,
     type_name,
 )
 from .parameter_gate import CommandLineParameters, ParameterGate
@@ -86,24 +81,14 @@ class RecorderNode(McapRecording, Node):
     """Records the package's topics to MCAP (see the module)."""
 
     def __init__(self, *, command_line: CommandLineParameters | None = None, **node_kwargs: Any) -> None:
-        floats = [name for name, spec in RECORD_PARAMETERS.items() if spec[1] == "float"]
-        self._gate = ParameterGate(NODE_NAME, floats, command_line, node_kwargs.get("namespace", ""))
+        self._gate = ParameterGate(NODE_NAME, RECORD_SPECS, command_line, node_kwargs.get("namespace", ""))
+        self._gate.read_only_note = " (it fixes the recording's files)"
         super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
-        self._node: dict[str, Any] = {}
-        for name, spec in RECORD_PARAMETERS.items():
-            default, kind, unit, text, low, high, runtime = spec
-            desc = descriptor(name, kind, unit, text, low, high, runtime, allowed_text(name, spec))
-            self._node[name] = self.declare_parameter(name, default, desc).value
-        for name, spec in RECORD_PARAMETERS.items():
-            reason = check_value(name, self._node[name], spec)
-            if reason:
-                raise ParameterError(reason)
+        self._node: dict[str, Any] = self._gate.declare(self)
         self._gate.refuse_unknown(self)
         self._init_recording()
         self._record_topics: dict[str, tuple[str, QoSProfile]] = {}
         self._record_only: list[Any] = []  # everything is subscribed from the start
-        self._refused = 0
-        self._last_refused = "none"
         # the sample stream's continuity, from the batches' own times
         self._sample_period: float | None = None
         self._t_last: float | None = None
@@ -115,10 +100,9 @@ class RecorderNode(McapRecording, Node):
         handlers = {"mesh_displacement": self._on_batch, "mesh_displacement/description": self._on_description}
         self._subs = [self._subscribe(topic, t, qos, offered, handlers.get(topic))
                       for topic, t, qos, offered in recorded_topics()]
-        self.add_pre_set_parameters_callback(self._before_set)
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._after_set)
-        self._diag_mark = (time.monotonic(), time.process_time())
+        self._gate.attach(self, None, lambda params: self._node.update({p.name: p.value for p in params
+                                                                        if p.name in self._node}), self._after_set)
+        self._cpu = CpuShare()
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # wall time also under use_sim_time
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         self.create_timer(RECORD_RETRY_S, self._retry_recording, clock=steady)
@@ -172,38 +156,6 @@ class RecorderNode(McapRecording, Node):
 
     # ------------------------------------------------------------------ parameters
 
-    def _refusal(self, params: list[Parameter]) -> str | None:
-        unknown = self._gate.unknown_refusal(self, params)
-        if unknown:
-            return unknown
-        for p in params:
-            if p.name not in RECORD_PARAMETERS:
-                continue  # rclpy's own (use_sim_time, ...)
-            desc = self.describe_parameter(p.name)
-            if desc.read_only:
-                return read_only_refusal(p.name)
-            reason = type_refusal(p, desc.type) or check_value(p.name, p.value, RECORD_PARAMETERS[p.name])
-            if reason:
-                return reason
-        return None
-
-    def _before_set(self, params: list[Parameter]) -> list[Parameter]:
-        # runs before rclpy's own type and read-only checks, so every refusal is counted and logged
-        params = self._gate.before_set(self, params)[0]
-        reason = self._refusal(params)
-        if reason:
-            self._refused += 1
-            self._last_refused = f"parameter change {[p.name for p in params]}: {reason}"
-            self.get_logger().warn(f"refused {self._last_refused}")
-        return params
-
-    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
-        reason = self._refusal(params)
-        if reason:
-            return SetParametersResult(successful=False, reason=reason)
-        self._node.update({p.name: p.value for p in params if p.name in RECORD_PARAMETERS})
-        return SetParametersResult(successful=True)
-
     def _after_set(self, params: list[Parameter]) -> None:
         if "record" in {p.name for p in params}:
             self._record_switched()
@@ -211,22 +163,15 @@ class RecorderNode(McapRecording, Node):
     # ------------------------------------------------------------------ diagnostics
 
     def _status(self, what: str, level: bytes, message: str, values: dict[str, Any]) -> DiagnosticStatus:
-        return DiagnosticStatus(level=level, name=f"{self.get_name()}: {what}", message=message,
-                                hardware_id="gear_dynamics_ros",
-                                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        return make_status(self.get_name(), what, level, message, values)
 
     def _publish_diagnostics(self) -> None:
-        now, cpu = time.monotonic(), time.process_time()
-        wall0, cpu0 = self._diag_mark
-        self._diag_mark = (now, cpu)
-        status = self._recording_status(now)
+        status = self._recording_status(time.monotonic())
         status.values.extend(KeyValue(key=k, value=str(v)) for k, v in (
             ("batches", self._batches), ("restarts", self._restarts),
-            ("process_cpu_share", f"{(cpu - cpu0) / max(now - wall0, 1e-9):.4f}"),
-            ("refused_parameters", self._refused), ("last_refused_parameter", self._last_refused)))
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+            ("process_cpu_share", f"{self._cpu.read():.4f}"),
+            ("refused_parameters", self._gate.refused), ("last_refused_parameter", self._gate.last_refused)))
+        self._diag_pub.publish(diagnostic_array(self, [status]))
 
     def close(self) -> None:
         """Finalise the recording (before destroy_node)."""

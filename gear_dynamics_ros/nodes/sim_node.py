@@ -102,6 +102,7 @@ class SimNode(Node):
         self._gate = ParameterGate(NODE_NAME, [*_model_specs(), *SIM_NODE_PARAMETERS], command_line,
                                    node_kwargs.get("namespace", ""), extra_floats=["input_speed"])
         self._gate.log_note = "; the simulation continues unchanged"
+        self._gate.read_only_note = " (it fixes the model's matrices, the stream layout or the scheduling)"
         super().__init__(NODE_NAME, **self._gate.node_kwargs(node_kwargs))
         # every kernel loaded (or compiled, said at once) before the clock starts: the first batch drops nothing
         prepare_kernels(self.get_logger().warn, self.get_logger().info)

@@ -74,7 +74,7 @@ def test_recorder_parameters_are_checked(make_recorder):
     _, values = _recording(node)
     assert values["refused_parameters"] == "2" and "wrong type" in values["last_refused_parameter"]
     assert node.get_parameter("record_dir").value == "./recordings" and node.get_parameter("record").value is False
-    with pytest.raises(ParameterError, match="record_compression = 'lz5': allowed: 'zstd' or 'none'"):
+    with pytest.raises(ParameterError, match="record_compression = 'lz5': not allowed; allowed: one of 'zstd', 'none'"):
         make_recorder(record_compression="lz5")
     with pytest.raises(InvalidParameterValueException, match="record_split_size_mb out of range"):
         make_recorder(record_split_size_mb=-1.0)  # rclpy's range check of the descriptor, before ours
