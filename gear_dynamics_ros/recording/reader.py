@@ -564,7 +564,9 @@ def _rewrite(recording: McapRecording, dst: Path, report: RecoveryReport, file_c
             tmp.unlink()  # the leftover of a recovery that was itself interrupted
         except FileNotFoundError:
             pass
-        return file_class(tmp, "zstd", profile=profile, library=with_note)
+        f = file_class(tmp, "zstd", profile=profile, library=with_note)
+        f.name = dst.name  # what its metadata calls it once renamed
+        return f
 
     try:
         for record in recording.records(report):

@@ -262,7 +262,10 @@ def test_a_file_of_another_writer_keeps_its_attachments_metadata_and_encodings(t
         assert channels["/chatter"].metadata == {"k": "v"} and channels["/json"].message_encoding == "json"
         assert [(a.name, a.media_type, a.data) for a in reader.iter_attachments()] == [
             ("calibration.yaml", "text/yaml", b"gain: 2\n")]
-        assert [(m.name, dict(m.metadata)) for m in reader.iter_metadata()] == [("site", {"rig": "test bench"})]
+        # its own records, and the rosbag2 record every file the package finishes carries
+        assert [(m.name, dict(m.metadata)) for m in reader.iter_metadata() if m.name != "rosbag2"] == [
+            ("site", {"rig": "test bench"})]
+        assert [m.name for m in reader.iter_metadata()].count("rosbag2") == 1
         got = [(c.topic, m.sequence, m.log_time, m.publish_time) for _, c, m in reader.iter_messages()]
     assert got[:2] == [("/chatter", 0, T0, T0 - 1), ("/json", 0, T0, T0)]
     assert [m.message.data for m in read_messages(out, topics=["/chatter"])] == [f"hello {i}" for i in range(20)]
