@@ -6,6 +6,14 @@ and the rosbag2-style full definition text, message encoding ``cdr``, channel me
 (zstd, lz4 or uncompressed) with message indexes, and the summary the mcap library writes
 by default (schemas, channels, Statistics, chunk indexes, summary offsets, CRCs).
 
+Why not ``mcap.writer.Writer``: it closes a chunk by size only (a quiet topic would leave its
+messages in memory, and lost to a crash, for as long as the chunk takes to fill), buffers the
+file in user space and writes a chunk and its indexes in several calls (a crash or a full disk
+can leave half a chunk with no way to know where the good data ends), cannot cut a failed write
+back to the last whole chunk and go on, and writes one file (no splitting by size or time, no
+latched copies at the start of each file, no lock against recovery). Those are what a recorder
+that must survive SIGKILL and a full disk needs; everything else (the records) is the library's.
+
 Schemas, channels, indexes and the summary are built with ``mcap.records``; messages and
 chunks are laid out here (the MCAP specification's layout: a chunk keeps the received
 CDR bytes as they are, so nothing is copied into a growing buffer). The file layer is this
@@ -137,9 +145,12 @@ def _compress(kind: str, data: bytes) -> bytes:
     return data
 
 
-#: a Message record's fixed part: opcode, record length, channel id, sequence, log time, publish time
+#: a Message record's fixed part: opcode, record length, channel id, sequence, log time, publish time.
+#: Packed here rather than with mcap.records.Message, which takes the payload as one bytes object and
+#: copies it into its builder: a chunk keeps each message's received CDR bytes as they are (os.writev).
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 #: a Chunk record's fixed part: opcode, record length, message start and end time, uncompressed size and CRC
+#: (mcap.records.Chunk would need the compressed payload joined into one bytes object first)
 _CHUNK_HEAD = struct.Struct("<BQQQQI")
 _IOV_MAX = max(min(os.sysconf("SC_IOV_MAX") if hasattr(os, "sysconf") else 1024, 1024), 16)  # -1: unknown
 
