@@ -53,10 +53,11 @@ def test_live_view_prints_its_url_and_streams(ros_env, tmp_path, clients):
         assert len(client.received) >= 20, {t: len(client.of(t)) for t in topics}
         assert len({r.topic for r in client.received}) >= 3
         client.close()
-        rest, _ = proc.communicate(timeout=120)
+        proc.wait(timeout=120)
+        rest = "".join(iter(lambda: stdout.get(timeout=10), None))  # the pump's lines, up to its end
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0
+    assert proc.returncode == 0, proc.stderr.read()
     summary = json.loads(rest[rest.index("{"):])
     assert summary["exit_codes"] == {"sim_node": 0, "analysis_node": 0, "recorder_node": 0, "view_node": 0}
