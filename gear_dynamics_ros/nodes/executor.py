@@ -63,6 +63,12 @@ class DirectExecutor(SingleThreadedExecutor):
         self._wait_counts: tuple[int, ...] | None = None
         self.passes = 0  # waits done (for benchmarks)
 
+    def shutdown(self, timeout_sec: float | None = None) -> bool:
+        # the kept wait set holds the context and pointers to the last wait's entities: not past the end
+        self._wait_set = None
+        self._wait_counts = None
+        return super().shutdown(timeout_sec)
+
     def spin_once(self, timeout_sec: float | None = None) -> None:
         if self._is_shutdown or self._guard is None:
             return

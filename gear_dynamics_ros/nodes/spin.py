@@ -11,7 +11,7 @@ from typing import Any
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -34,18 +34,19 @@ QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
 QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
-def release_handles(executor: SingleThreadedExecutor) -> None:
-    """Shut the executor down and let go of the entity handles it still holds.
+def release_handles(executor: Executor) -> None:
+    """Let go of the entity handles the executor still holds, then shut it down.
 
-    spin_once leaves rclpy's ready-callback generator suspended inside the block that holds every
-    entity's handle; a node destroyed then has its entities' destruction deferred past its own, which
-    can segfault. Closing the generator lets the handles go first.
+    rclpy's spin_once can leave its ready-callback generator (``_cb_iter``) suspended inside the block
+    that holds every entity's handle "in use"; a node destroyed then has the destruction of those entities
+    deferred past its own. Executor.shutdown only drops its reference to the generator, which lets the
+    handles go only when the generator is collected, so the generator is closed here first.
     """
-    executor.shutdown(timeout_sec=1.0)
     pending = getattr(executor, "_cb_iter", None)  # rclpy's own attribute (the pinned Jazzy rclpy)
     if pending is not None:
         pending.close()
         executor._cb_iter = None
+    executor.shutdown(timeout_sec=1.0)
 
 
 def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[str] | None = None,
