@@ -92,3 +92,24 @@ def test_a_port_in_use_stops_the_node_with_one_line(ros_env):
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith("[FATAL] [view_node]: ") and f"port = {port}: cannot listen there" in lines[0]
     assert "Address already in use" in lines[0]
+
+
+def run_view(env: dict, *ros_args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gear_dynamics_ros.nodes.view_node", "--ros-args", "--params-file",
+                           "config/paper.yaml", *ros_args], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=120, check=False, stdin=subprocess.DEVNULL)
+
+
+def test_the_shared_gate_checks_view_node_parameters(ros_env, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("view_node:\n  ros__parameters:\n    waveform_pionts: 256\n")
+    for args, words in ((["--params-file", str(bad)], ["unknown parameter 'waveform_pionts'",
+                                                        "nearest known: 'waveform_points'", str(bad)]),
+                        (["-p", "signals:=[x_r1p1, x_r1p1]"], ["signals = ['x_r1p1', 'x_r1p1']: allowed: 1 to 8"]),
+                        (["-p", "host:=localhost"], ["host = 'localhost': not an IP address"]),
+                        (["-p", "waveform_rate:=0.0"], ["waveform_rate", "out of range", "Min: 0.1"])):
+        proc = run_view(ros_env["env"], "-p", "port:=0", *args)
+        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        assert proc.returncode == 1 and len(lines) == 1, proc.stderr
+        assert lines[0].startswith("[FATAL] [view_node]: invalid parameters: ")
+        assert all(w in lines[0] for w in words), lines[0]
