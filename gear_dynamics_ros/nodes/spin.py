@@ -1,9 +1,13 @@
-"""main() of the package's long-running nodes: spin until SIGINT or SIGTERM, then shut down cleanly."""
+"""main() of the package's long-running nodes: spin until SIGINT or SIGTERM, then shut down cleanly, in bounded time."""
 
 from __future__ import annotations
 
+import faulthandler
+import gc
+import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -33,6 +37,18 @@ RCLError = _rclpy.RCLError
 QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
 QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
+#: after SIGINT or SIGTERM, the longest each step of the shutdown may take (s); the first step (start-up
+#: or the callback under way, then the drain) gets the node's drain_s on top
+STEP_LIMIT_S = 5.0
+#: the longest the node's close() may take (s): a recorder writes its queued messages and the file's summary
+CLOSE_LIMIT_S = 10.0
+#: the exit status of a node whose shutdown overran a limit (the watchdog ended it)
+STUCK_STATUS = 124
+#: faulthandler's backstop fires this long after a step's limit (s), for a watchdog that could not run
+BACKSTOP_S = 1.0
+#: how often the watchdog looks at the clock (s)
+WATCH_PERIOD_S = 0.1
+
 
 def release_handles(executor: Executor) -> None:
     """Let go of the entity handles the executor still holds, then shut it down.
@@ -49,19 +65,110 @@ def release_handles(executor: Executor) -> None:
     executor.shutdown(timeout_sec=1.0)
 
 
-def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[str] | None = None,
+class StopWatchdog:
+    """Ends the process when a step of its shutdown overruns (see run_until_signal).
+
+    1. Idle until the first step(); each step() replaces the one before (what, its limit, may_close).
+    2. A step past its limit: one line on stderr naming it; then, for a step that may_close, the node's
+       close() (its recording) runs in the watchdog's thread, given CLOSE_LIMIT_S; then every thread's
+       stack on stderr and os._exit(STUCK_STATUS).
+    3. The watchdog is a Python thread: it cannot run while the main thread holds the interpreter in native
+       code. faulthandler's own thread needs no interpreter lock; it ends the process BACKSTOP_S after the
+       limit (every thread's stack on stderr, exit status 1).
+    """
+
+    def __init__(self, node_name: str, close: Callable[[], None] | None = None) -> None:
+        self._name = node_name
+        self._close = close
+        self._step: tuple[str, float, float, bool] | None = None  # what, limit, deadline, may_close
+        # started now, not from the signal handler: starting a thread there could wait for a lock the
+        # interrupted main thread holds
+        threading.Thread(target=self._watch, name="stop-watchdog", daemon=True).start()
+
+    def step(self, what: str, limit_s: float, may_close: bool = False) -> None:
+        """Start a step of the shutdown that must end within limit_s (safe in a signal handler)."""
+        self._step = (what, limit_s, time.monotonic() + limit_s, may_close)  # one assignment: read whole
+        self._backstop(limit_s + BACKSTOP_S)
+
+    @property
+    def armed(self) -> bool:
+        return self._step is not None
+
+    def _backstop(self, seconds: float) -> None:
+        try:
+            faulthandler.dump_traceback_later(seconds, exit=True, file=sys.__stderr__)
+        except (AttributeError, ValueError, OSError, RuntimeError):
+            pass  # no usable stderr: the watchdog alone
+
+    def _say(self, text: str) -> None:
+        try:
+            os.write(2, f"[ERROR] [{self._name}]: {text}\n".encode())
+        except OSError:
+            pass
+
+    def _watch(self) -> None:
+        while (step := self._step) is None or time.monotonic() < step[2]:
+            time.sleep(WATCH_PERIOD_S)
+        what, limit_s, _, may_close = step
+        self._say(f"shutdown stuck: {what} took more than {limit_s:g} s; "
+                  + ("closing the recording, then " if may_close and self._close else "")
+                  + f"exiting with status {STUCK_STATUS} (thread stacks follow)")
+        if may_close and self._close is not None:
+            self._backstop(CLOSE_LIMIT_S + BACKSTOP_S)
+            try:
+                self._close()
+            except Exception as err:  # noqa: BLE001 - exiting anyway; say why the file may be unfinished
+                self._say(f"closing the recording failed: {err!r}")
+        try:
+            faulthandler.dump_traceback(file=sys.__stderr__, all_threads=True)
+        except (AttributeError, ValueError, OSError):
+            pass
+        os._exit(STUCK_STATUS)
+
+
+class _Closer:
+    """The node's close() (finalises its recording), run once, by the main thread or the watchdog."""
+
+    def __init__(self) -> None:
+        self.node: Node | None = None
+        self._lock = threading.Lock()  # held while closing: the other thread waits for the file
+        self._done = False
+
+    def close(self) -> None:
+        with self._lock:
+            if self._done or self.node is None:
+                return
+            self._done = True
+            close = getattr(self.node, "close", None)
+            if close is not None:
+                close()
+
+
+def run_until_signal(make_node: Callable[..., Node], node_name: str, args: list[str] | None = None,
                      drain_s: float = 0.0) -> int:
     """Spin the node made by make_node; returns 0 on a signal or external shutdown, 1 for bad parameters.
 
     Our handlers only set a flag and rclpy installs none of its own, so the loop ends between
     two callbacks, never inside one (no half-published batch, no traceback). After a signal
     the node goes on taking what is already queued for ``drain_s`` seconds (a recorder then
-    keeps the messages in flight), and a node with a ``close()`` method (the recorder's) gets
-    it called before it is destroyed.
+    keeps the messages in flight); then its ``close()``, if it has one (the recording is
+    finalised first, before anything of rclpy is torn down), then the executor and the node
+    go and rclpy shuts down.
+
+    A signal also starts a StopWatchdog: each of those steps, and the process's exit after this
+    returns, must end within STEP_LIMIT_S (the first drain_s more, close() CLOSE_LIMIT_S), or the
+    process ends with one line naming the step and status STUCK_STATUS (1 where the main thread
+    held the interpreter). A node stuck before close() still gets its recording closed. This is
+    a process's main: after a signal the watchdog stays armed until the process exits.
     """
     stop: dict[str, int | None] = {"signal": None}
+    closer = _Closer()
+    watchdog = StopWatchdog(node_name, closer.close)
 
     def on_signal(signum: int, _frame: Any) -> None:
+        if stop["signal"] is None:
+            watchdog.step(f"leaving the spin loop after {signal.Signals(signum).name} and draining {drain_s:g} s",
+                          drain_s + STEP_LIMIT_S, may_close=True)
         stop["signal"] = signum
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -72,13 +179,14 @@ def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[s
         # the parameter files are checked before rcl parses them (its errors are many-line tracebacks)
         command_line = CommandLineParameters.from_args(sys.argv if args is None else args)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = make_node(command_line=command_line)
-        executor = DirectExecutor()
-        executor.add_node(node)
+        if stop["signal"] is None:  # a signal during start-up: no node to make
+            node = closer.node = make_node(command_line=command_line)
+            executor = DirectExecutor()
+            executor.add_node(node)
         while stop["signal"] is None and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         deadline = time.monotonic() + drain_s
-        while rclpy.ok() and time.monotonic() < deadline:
+        while node is not None and rclpy.ok() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.02)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -88,14 +196,26 @@ def run_until_signal(make_node: Callable[[], Node], node_name: str, args: list[s
         print(f"[FATAL] [{node_name}]: invalid parameters: {text}", file=sys.stderr, flush=True)
         status = 1
     finally:
+        stopping = watchdog.armed  # a signal came: bound every step from here on
+        if stopping:
+            watchdog.step("closing the node (its recording)", CLOSE_LIMIT_S)
+        closer.close()  # the file first: nothing below touches it
+        if stopping:
+            watchdog.step("releasing the executor's handles", STEP_LIMIT_S)
         if executor is not None:
             release_handles(executor)
+        if stopping:
+            watchdog.step("destroying the node", STEP_LIMIT_S)
         if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
             node.destroy_node()
+        if stopping:
+            watchdog.step("shutting rclpy down", STEP_LIMIT_S)
         rclpy.try_shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if stopping:
+            # the process exits next: its last garbage collections would walk the whole heap (numba, scipy),
+            # seconds on a loaded machine, to free memory the exit frees anyway
+            gc.freeze()
+            watchdog.step("exiting the process", STEP_LIMIT_S)
     return status
