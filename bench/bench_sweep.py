@@ -10,7 +10,7 @@ import argparse
 import time
 from pathlib import Path
 
-from gear_dynamics_ros.analysis.bifurcation import SweepSettings, sweep, values_between
+from gear_dynamics_ros.analysis.bifurcation import SweepSettings, orbit_diagram, values_between
 from gear_dynamics_ros.model.parameters import load_parameters
 
 PAPER = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
@@ -25,7 +25,7 @@ def main() -> None:
     params = load_parameters([PAPER])
     settings = SweepSettings("xi", 800, 100, "x_r1p1", args.lyapunov_periods)
     values = values_between(0.02, 0.12, args.num)
-    sweep(params, settings, values[:1])  # load the compiled kernel
+    orbit_diagram(params, settings, values[:1])  # load the compiled kernel
     print(f"# sweep of xi over {args.num} values, 800 transient + 100 recorded periods, "
           f"Lyapunov periods {args.lyapunov_periods}")
     print("| workers | wall (s) | values per minute | speed-up |")
@@ -33,7 +33,7 @@ def main() -> None:
     base = None
     for workers in (1, 2):
         start = time.perf_counter()
-        sweep(params, settings, values, workers=workers)
+        orbit_diagram(params, settings, values, workers=workers)
         wall = time.perf_counter() - start
         base = base or wall
         print(f"| {workers} | {wall:.2f} | {60 * args.num / wall:.0f} | {base / wall:.2f} |")

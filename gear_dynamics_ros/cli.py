@@ -216,7 +216,7 @@ def _check_out(path: str | None, suffixes: tuple[str, ...], flag: str = "--out")
 
 
 def cmd_bifurcate(args: argparse.Namespace) -> int:
-    from .analysis.bifurcation import Workers, sweep, sweepable, to_arrays, values_between
+    from .analysis.bifurcation import Workers, orbit_diagram, sweepable, to_arrays, values_between
     from .analysis.plots import bifurcation_plot
 
     sweepable(args.param)
@@ -234,7 +234,7 @@ def cmd_bifurcate(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         for branch, vals in branches:
             # down continues from where up ended (segments: from the configured initial state)
-            pts, state = sweep(params, settings, vals, progress=progress, segments=args.segments, pool=pool,
+            pts, state = orbit_diagram(params, settings, vals, progress=progress, segments=args.segments, pool=pool,
                                initial_state=state if branch == "down" else None)
             results += pts
             labels += [branch] * len(pts)
@@ -295,7 +295,7 @@ def cmd_figure(args: argparse.Namespace) -> int:
 
 
 def cmd_regime_map(args: argparse.Namespace) -> int:
-    from .analysis.bifurcation import SweepSettings, Workers, sweep_rows, sweepable, values_between
+    from .analysis.bifurcation import SweepSettings, Workers, regime_map, sweepable, values_between
     from .analysis.plots import regime_map_plot
 
     (xname, xa, xb, nx), (yname, ya, yb, ny) = args.x, args.y
@@ -317,7 +317,7 @@ def cmd_regime_map(args: argparse.Namespace) -> int:
         progress = Progress(len(xv) * len(yv), "regime-map")
         start = time.perf_counter()
         # each row one continuation along x from the configured initial state; rows side by side
-        for i, pts in enumerate(sweep_rows(rows, row_settings, xv, pool, progress)):
+        for i, pts in enumerate(regime_map(rows, row_settings, xv, pool, progress)):
             for j, p in enumerate(pts):
                 if p.motion.label not in labels:
                     labels.append(p.motion.label)

@@ -40,7 +40,7 @@ import numpy as np
 from ..model.parameters import SPECS_BY_NAME, GearTrainParameters, ParameterError, validate
 from ..solver.stepper import MeshStepper
 from .motion import MotionClass, classify
-from .sections import LyapunovReference, collect_section, record_reference, run_transient, twin_exponent
+from .sections import LyapunovReference, poincare_section, record_reference, run_transient, twin_exponent
 
 #: parameters the stepper can change in place (everything else rebuilds it, keeping the state)
 LIVE_PARAMETERS = ("xi", "omega_m", "backlash", "input_speed")
@@ -104,7 +104,7 @@ def continue_value(stepper: MeshStepper, settings: SweepSettings, value: float =
     """The chain's part at one value: transient, section, Lyapunov reference (advances the stepper)."""
     run_transient(stepper, settings.transient_periods)
     column = stepper.train.channels.index(settings.channel)
-    section = collect_section(stepper, settings.points)
+    section = poincare_section(stepper, settings.points)
     ref = record_reference(stepper, settings.lyapunov_periods) if settings.lyapunov_periods > 0 else None
     return ValueJob(value, section.x[:, column], float(section.span[column]), column, ref)
 
@@ -275,19 +275,23 @@ def split(values: list[float], parts: int) -> list[list[float]]:
     return [values[bounds[i]: bounds[i + 1]] for i in range(parts)]
 
 
-def sweep(params: GearTrainParameters, settings: SweepSettings, values: list[float], workers: int = 1,
+def orbit_diagram(params: GearTrainParameters, settings: SweepSettings, values: list[float], workers: int = 1,
           scheduler: str | None = None, progress: Callable[[int], None] | None = None,
           initial_state: dict | None = None, segments: bool = False,
           pool: Workers | None = None) -> tuple[list[SweepPoint], dict | None]:
-    """Run a sweep; returns the points in value order and the final state (None for segments).
+    """The orbit (bifurcation) diagram of one parameter by continuation; returns the points in value order
+    and the final state (None for segments).
 
     ``pool`` (open) is used instead of ``workers``/``scheduler`` where given. With ``segments`` the
     values are split into one segment per worker, each from the configured initial state.
+
+    See also: :func:`regime_map` (two parameters), :func:`..sections.poincare_section`,
+    :func:`..sections.lyapunov`, :func:`..motion.classify`.
     """
     sweepable(settings.name)
     if pool is None:
         with Workers(workers, scheduler) as own:
-            return sweep(params, settings, values, progress=progress, initial_state=initial_state,
+            return orbit_diagram(params, settings, values, progress=progress, initial_state=initial_state,
                          segments=segments, pool=own)
     if not segments:
         return run_continuation(params, settings, values, pool, initial_state, progress)
@@ -295,7 +299,7 @@ def sweep(params: GearTrainParameters, settings: SweepSettings, values: list[flo
     return [p for seg in _gather(futures, progress, len) for p in seg], None
 
 
-def sweep_rows(rows: list[GearTrainParameters], settings: SweepSettings, values: list[float], pool: Workers,
+def regime_map(rows: list[GearTrainParameters], settings: SweepSettings, values: list[float], pool: Workers,
                progress: Callable[[int], None] | None = None) -> list[list[SweepPoint]]:
     """One continuation over values per row of parameters, from the configured initial state; rows side by side."""
     sweepable(settings.name)

@@ -35,8 +35,11 @@ def run_transient(stepper: MeshStepper, periods: float) -> None:
         stepper.advance_periods(periods)
 
 
-def collect_section(stepper: MeshStepper, points: int) -> Section:
-    """The next ``points`` Poincare events (a few samples past the last one)."""
+def poincare_section(stepper: MeshStepper, points: int) -> Section:
+    """The next ``points`` Poincare events of the stepper (a few samples past the last one).
+
+    See also: :func:`lyapunov`, :func:`..bifurcation.orbit_diagram`, :func:`..motion.zero_one_test`.
+    """
     taus, xs, xds = [], [], []
     count = 0
     lo = np.full(stepper.train.num_coordinates, np.inf)
@@ -153,12 +156,15 @@ def twin_exponent(ref: LyapunovReference, d0: float = 1e-7) -> float:
     return lam_per_section * ref.mesh_period / ref.section_tau
 
 
-def gear_lyapunov(stepper: MeshStepper, periods: int, d0: float = 1e-7) -> tuple[float, np.ndarray]:
+def lyapunov(stepper: MeshStepper, periods: int, d0: float = 1e-7) -> tuple[float, np.ndarray]:
     """Largest Lyapunov exponent per stage-1 mesh period, from the stepper's current state.
 
     The stepper itself is the reference, advanced by periods + 1 sections (its Poincare points on the way
     are returned too); a twin built from the same parameters carries the perturbed trajectory. The two
     halves are :func:`record_reference` and :func:`twin_exponent`, which may run in other processes.
+
+    See also: :func:`..motion.lyapunov_two_trajectories` (the method, for any Poincare map),
+    :func:`poincare_section`.
     """
     ref = record_reference(stepper, periods)
     return twin_exponent(ref, d0), ref.sections

@@ -131,7 +131,7 @@ class MeshStepper:
         #: contact changes within this fraction of a step from its end are switched there with the
         #: correcting kick (kernel._switch_kick), earlier ones cut the step at the predicted crossing.
         #: Larger is faster; each switch decision is a (small) discontinuity of the numerical map, so
-        #: Lyapunov estimates set it near 0 (analysis.sections.gear_lyapunov).
+        #: Lyapunov estimates set it near 0 (analysis.sections.lyapunov).
         self.switch_window = params.switch_window  # checked by the property
         self._omega = np.empty(nst)
         self._apply_xi()

@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from gear_dynamics_ros.analysis.bifurcation import SweepSettings, run_segment, split, sweep
-from gear_dynamics_ros.analysis.sections import collect_section, gear_lyapunov
+from gear_dynamics_ros.analysis.bifurcation import SweepSettings, orbit_diagram, run_segment, split
+from gear_dynamics_ros.analysis.sections import lyapunov, poincare_section
 from gear_dynamics_ros.model.parameters import ParameterError, load_parameters
 from gear_dynamics_ros.solver.stepper import MeshStepper
 
@@ -26,7 +26,7 @@ def params(*sets):
 
 def test_damping_orders_the_motion():
     """Light damping is chaotic (positive exponent), heavy damping periodic (negative)."""
-    pts, _ = sweep(params(), FAST, [0.03, 0.12])
+    pts, _ = orbit_diagram(params(), FAST, [0.03, 0.12])
     light, heavy = pts
     assert light.motion.label == "chaotic" and light.motion.lyapunov > 0.01
     assert heavy.motion.label == "period-1" and heavy.motion.lyapunov < -0.01
@@ -44,17 +44,17 @@ def test_continuation_carries_the_state():
 
 def test_sweeping_backlash_and_a_rebuilt_parameter():
     p = params()
-    pts, _ = sweep(p, SweepSettings("backlash", 200, 30, lyapunov_periods=0), [0.5, 1.0])
+    pts, _ = orbit_diagram(p, SweepSettings("backlash", 200, 30, lyapunov_periods=0), [0.5, 1.0])
     assert len(pts) == 2 and all(len(q.poincare) == 30 for q in pts)
-    pts, _ = sweep(p, SweepSettings("torque_in", 200, 30, lyapunov_periods=0), [0.0, 20.0])
+    pts, _ = orbit_diagram(p, SweepSettings("torque_in", 200, 30, lyapunov_periods=0), [0.0, 20.0])
     assert not np.allclose(pts[0].poincare.mean(), pts[1].poincare.mean())
 
 
 def test_structural_parameters_are_refused():
     with pytest.raises(ParameterError, match="planets"):
-        sweep(params(), SweepSettings("planets"), [1.0])
+        orbit_diagram(params(), SweepSettings("planets"), [1.0])
     with pytest.raises(ParameterError, match="unknown"):
-        sweep(params(), SweepSettings("nonsense"), [1.0])
+        orbit_diagram(params(), SweepSettings("nonsense"), [1.0])
 
 
 def test_split_keeps_order_and_covers_everything():
@@ -66,10 +66,10 @@ def test_split_keeps_order_and_covers_everything():
 def test_lyapunov_sections_come_from_the_reference_trajectory():
     st = MeshStepper(params("xi=0.12"))
     st.advance_periods(300)
-    lam, sections = gear_lyapunov(st, 50)
+    lam, sections = lyapunov(st, 50)
     assert lam < 0
     assert 45 <= len(sections) <= 51
-    again = collect_section(st, 5)
+    again = poincare_section(st, 5)
     assert np.all(np.diff(again.tau) > 0)
 
 

@@ -14,8 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from gear_dynamics_ros.analysis.bifurcation import SweepSettings, run_segment, sweep, values_between
-from gear_dynamics_ros.analysis.sections import gear_lyapunov, record_reference, twin_exponent
+from gear_dynamics_ros.analysis.bifurcation import SweepSettings, orbit_diagram, run_segment, values_between
+from gear_dynamics_ros.analysis.sections import lyapunov, record_reference, twin_exponent
 from gear_dynamics_ros.cli import main
 from gear_dynamics_ros.model.parameters import load_parameters
 from gear_dynamics_ros.solver.stepper import MeshStepper
@@ -48,7 +48,7 @@ def assert_same_sweep(expected, got):
 
 @pytest.fixture(scope="module")
 def serial():
-    return sweep(params(), ISSUE, VALUES)
+    return orbit_diagram(params(), ISSUE, VALUES)
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def test_the_lyapunov_job_carries_everything_it_needs():
     a, b = MeshStepper(params("xi=0.06")), MeshStepper(params("xi=0.06"))
     a.advance_periods(100)
     b.advance_periods(100)
-    lam, sections = gear_lyapunov(a, 40)
+    lam, sections = lyapunov(a, 40)
     ref = pickle.loads(pickle.dumps(record_reference(b, 40)))
     assert twin_exponent(ref) == lam
     assert np.array_equal(ref.sections, sections)
@@ -74,21 +74,21 @@ def test_the_lyapunov_job_carries_everything_it_needs():
 @pytest.mark.slow
 def test_two_local_workers_give_the_serial_sweep(serial):
     points, state = serial
-    par, par_state = sweep(params(), ISSUE, VALUES, workers=2)
+    par, par_state = orbit_diagram(params(), ISSUE, VALUES, workers=2)
     assert_same_sweep(points, par)
     assert all(np.array_equal(v, par_state[k]) for k, v in state.items()), "the same final state to continue from"
 
 
 @pytest.mark.slow
 def test_a_dask_cluster_on_loopback_gives_the_serial_sweep(serial, cluster):
-    par, _ = sweep(params(), ISSUE, VALUES, scheduler=cluster.scheduler_address)
+    par, _ = orbit_diagram(params(), ISSUE, VALUES, scheduler=cluster.scheduler_address)
     assert_same_sweep(serial[0], par)
 
 
 @pytest.mark.slow
 def test_segments_are_independent_continuations_and_leave_the_branch(serial):
     p = params()
-    seg, state = sweep(p, ISSUE, VALUES, workers=2, segments=True)
+    seg, state = orbit_diagram(p, ISSUE, VALUES, workers=2, segments=True)
     assert state is None
     first, _ = run_segment(p, ISSUE, VALUES[:4])
     second, _ = run_segment(p, ISSUE, VALUES[4:])
