@@ -17,13 +17,17 @@ class InstallAndCompile(install):
 
     def run(self):
         super().run()
-        if os.environ.get("GEAR_DYNAMICS_SKIP_COMPILE") == "1":
+        # a staged install (--root: bdist_wheel, pip's builds) is not where the package will run
+        if self.root or os.environ.get("GEAR_DYNAMICS_SKIP_COMPILE") == "1":
             return
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [self.install_lib,
                                                                         os.environ.get("PYTHONPATH")])))
         # run from the installed tree, so that this copy (not the source tree) is the one imported
-        subprocess.run([sys.executable, "-m", f"{PACKAGE}.solver.warmup"], cwd=self.install_lib, env=env,
-                       check=True)
+        done = subprocess.run([sys.executable, "-m", f"{PACKAGE}.solver.warmup"], cwd=self.install_lib, env=env,
+                              check=False)
+        if done.returncode:
+            print("gear_dynamics_ros: the numba kernels were not compiled now; the first start compiles them "
+                  "(or run: gear-dynamics warmup)", file=sys.stderr)
 
 setup(
     name=PACKAGE,

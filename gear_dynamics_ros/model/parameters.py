@@ -572,7 +572,9 @@ def load_parameters(
 def default_preset_path(name: str = "paper") -> Path:
     """Path of a preset shipped with the package (``paper`` or ``physical``)."""
     here = Path(__file__).resolve()
-    candidates = [here.parents[2] / "config", here.parents[1] / "config"]
+    # the source tree, then a `pip install --target DIR` (DIR/share/...) beside the package
+    candidates = [here.parents[2] / "config", here.parents[1] / "config",
+                  here.parents[2] / "share" / "gear_dynamics_ros" / "config"]
     try:
         from ament_index_python.packages import get_package_share_directory
 
