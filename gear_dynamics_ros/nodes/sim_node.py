@@ -34,6 +34,7 @@ refused_inputs, last_refused_input, restarts, last_divergence.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import sys
 import time
@@ -129,6 +130,10 @@ class SimNode(Node):
         self.create_timer(1.0 / self._node["batch_rate"] if self._realtime else 0.0, self._on_batch, clock=steady)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         self._publish_description()
+        # a full collection now, not in the first batches (after a first compile it took about a second),
+        # and what exists now is left out of later ones
+        gc.collect()
+        gc.freeze()
         st = self._stepper
         self.get_logger().info(
             f"simulating at {self._rate:g} samples/s, {self._nominal} per batch, "
