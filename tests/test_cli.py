@@ -186,7 +186,7 @@ def test_bifurcate_plot_path_is_checked_before_the_sweep(tmp_path):
     ("nosuchkey=1", ["unknown parameter 'nosuchkey'"]),
     ("xi=-1", ["xi", "-1", "below 0"]),
     ("realtime=3", ["realtime", "true or false"]),
-    ("batch_rate=0", ["batch_rate", "out of range"]),
+    ("batch_rate=0", ["batch_rate = 0", "below 1", "[1, 1000] Hz"]),
     ("xi", ["expected key=value"]),
 ])
 def test_live_refuses_a_bad_set_before_any_node_starts(tmp_path, assignment, needles):
