@@ -111,3 +111,24 @@ def test_launch_file_parses_and_names_what_exists():
         if getattr(c.func, "id", getattr(c.func, "attr", "")) == "DeclareLaunchArgument":
             assert c.args and isinstance(c.args[0], ast.Constant)
     assert "paper.yaml" in path.read_text() and (ROOT / "config" / "paper.yaml").is_file()
+
+
+def test_an_uncompiled_install_says_so_at_once(tmp_path, ros_env):
+    """A copy without numba's cache (a bare pip install): the node warns at once, with the time it expects,
+    and compiles before its clock starts (the compile itself is not waited for here)."""
+    copy = tmp_path / "site" / "gear_dynamics_ros"
+    shutil.copytree(ROOT / "gear_dynamics_ros", copy, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "config", tmp_path / "site" / "share" / "gear_dynamics_ros" / "config")
+    env = dict(ros_env["env"], PYTHONPATH=str(tmp_path / "site"))
+    started = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node", "--ros-args",
+                             "--params-file", str(ROOT / "config" / "paper.yaml")], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = proc.stdout.readline()
+        said = time.monotonic() - started
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    assert "not compiled yet" in line and "compiling them now" in line and "gear-dynamics warmup" in line, line
+    assert said < FIRST_MESSAGE_S, f"said after {said:.1f} s"
