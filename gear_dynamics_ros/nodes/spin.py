@@ -145,7 +145,7 @@ class _Closer:
 
 
 def run_until_signal(make_node: Callable[..., Node], node_name: str, args: list[str] | None = None,
-                     drain_s: float = 0.0) -> int:
+                     drain_s: float = 0.0, make_executor: Callable[[], Executor] = DirectExecutor) -> int:
     """Spin the node made by make_node; returns 0 on a signal or external shutdown, 1 for bad parameters.
 
     Our handlers only set a flag and rclpy installs none of its own, so the loop ends between
@@ -181,7 +181,7 @@ def run_until_signal(make_node: Callable[..., Node], node_name: str, args: list[
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         if stop["signal"] is None:  # a signal during start-up: no node to make
             node = closer.node = make_node(command_line=command_line)
-            executor = DirectExecutor()
+            executor = make_executor()
             executor.add_node(node)
         while stop["signal"] is None and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
