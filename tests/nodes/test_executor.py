@@ -156,3 +156,70 @@ def test_direct_executor_skips_entities_a_callback_destroyed_and_runs_tasks(ros_
         release_handles(executor)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+#: what DirectExecutor (nodes/executor.py) and release_handles (nodes/spin.py) use of rclpy beyond its
+#: public API, as (where, attribute); checked on real objects of the installed rclpy
+RCLPY_INTERNALS = [
+    ("Executor", "_cb_iter"), ("Executor", "_tasks"), ("Executor", "_tasks_lock"), ("Executor", "_is_shutdown"),
+    ("Executor", "_guard"), ("Executor", "_sigint_gc"), ("Executor", "_context"),
+    ("Node", "_clients"), ("GuardCondition", "_executor_triggered"), ("Subscription", "_callback_type"),
+    ("Subscription.CallbackType", "MessageOnly"), ("Waitable", "_futures"), ("Future", "_set_executor"),
+    ("_rclpy", "WaitSet"), ("_rclpy", "RCLError"),
+    *(("_rclpy.WaitSet", m) for m in ("clear_entities", "add_subscription", "add_guard_condition", "add_timer",
+                                      "add_service", "wait", "get_ready_entities")),
+    ("subscription handle", "pointer"), ("subscription handle", "take_message"),
+    ("timer handle", "pointer"), ("timer handle", "is_timer_ready"), ("timer handle", "call_timer"),
+    ("service handle", "service_take_request"), ("guard condition handle", "pointer"),
+]
+#: underscore names in executor.py and spin.py that are not rclpy's: the package's own, and os._exit
+NOT_RCLPY = {"_max_take", "_wait_set", "_wait_counts", "_take", "_backstop", "_close", "_done", "_lock", "_name",
+             "_say", "_step", "_watch", "_exit"}
+
+
+def test_installed_rclpy_has_the_internals_the_direct_executor_uses(ros_env):
+    import re
+    from importlib.metadata import version
+
+    import rclpy
+    from rclpy.event_handler import EventHandler
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.node import Node
+    from rclpy.subscription import Subscription
+    from rclpy.task import Future
+    from std_msgs.msg import Int64
+
+    from tests.nodes.conftest import ROOT
+
+    # the list above covers every underscore attribute those two files use
+    used = set()
+    for name in ("executor.py", "spin.py"):
+        used |= set(re.findall(r"\.(_[A-Za-z]\w*)", (ROOT / "gear_dynamics_ros" / "nodes" / name).read_text()))
+    unlisted = sorted(used - NOT_RCLPY - {attr for _, attr in RCLPY_INTERNALS})
+    assert not unlisted, f"nodes/executor.py or spin.py uses {unlisted}: list each in RCLPY_INTERNALS (rclpy's) " \
+                         "or NOT_RCLPY (the package's own)"
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_env["domain"])
+    node = Node("internals_check", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        sub = node.create_subscription(Int64, "internals_check", lambda m: None, 10)  # default event handlers
+        guard = node.create_guard_condition(lambda: None)
+        timer = node.create_timer(1.0, lambda: None)
+        waitable = next(w for w in node.waitables if isinstance(w, EventHandler))
+        wait_set = _rclpy.WaitSet(1, 1, 1, 0, 0, 0, context.handle)
+        where = {"Executor": executor, "Node": node, "GuardCondition": guard, "Subscription": sub,
+                 "Subscription.CallbackType": Subscription.CallbackType, "Waitable": waitable, "Future": Future,
+                 "_rclpy": _rclpy, "_rclpy.WaitSet": wait_set, "subscription handle": sub.handle,
+                 "timer handle": timer.handle, "service handle": next(iter(node.services)).handle,
+                 "guard condition handle": guard.handle}
+        missing = [f"{owner}.{attr}" for owner, attr in RCLPY_INTERNALS if not hasattr(where[owner], attr)]
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert not missing, (f"rclpy {version('ros-jazzy-rclpy')} has no {', '.join(missing)}: DirectExecutor "
+                         "(nodes/executor.py) and release_handles (nodes/spin.py) rely on it; adapt them, or spin the "
+                         "nodes on rclpy's SingleThreadedExecutor")
