@@ -258,11 +258,14 @@ def test_nodes_stop_within_the_bound_in_many_cycles_under_load(ros_env, tmp_path
         for name, t in times.items():
             log = cycle_logs[name].read_text(errors="replace")
             assert t is not None, f"cycle {cycle}: {name} still running {STOP_BOUND_S:g} s after its signal:\n{log[-3000:]}"
-            # 0: a clean stop; killed by the signal: it came before the node's handlers (during the imports);
-            # the watchdog's status, with its line: a step overran and was cut short (the table shows it)
+            # 0: a clean stop; killed by the signal, or 1 after a KeyboardInterrupt traceback: the signal came
+            # before the node's handlers (the imports; Python's own start-up exits 1 on SIGINT); the watchdog's
+            # status, with its line: a step overran and was cut short (the table shows it)
+            early = codes[name] == -sig or (codes[name] == 1 and sig == signal.SIGINT
+                                            and log.rstrip().endswith("KeyboardInterrupt"))
             watchdog = (codes[name] == STUCK_STATUS and "shutdown stuck" in log) or \
                 (codes[name] == 1 and "Timeout (" in log)
-            assert codes[name] in (0, -sig) or watchdog, f"cycle {cycle}: {name} exited {codes[name]}:\n{log[-3000:]}"
+            assert codes[name] == 0 or early or watchdog, f"cycle {cycle}: {name} exited {codes[name]}:\n{log[-3000:]}"
         for f in folder.glob("*.mcap"):
             if codes["recorder_node"] in (0, STUCK_STATUS):  # the recording was closed before either
                 assert is_finalised(f), f"cycle {cycle}: {f.name} not finalised"
