@@ -30,7 +30,9 @@ exercised on it.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+from dataclasses import dataclass
 
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -49,6 +51,20 @@ def _run_to_end(coroutine) -> None:
         return
     coroutine.close()
     raise RuntimeError("DirectExecutor: a waitable's execute() awaited something; use SingleThreadedExecutor")
+
+
+@dataclass
+class _Entities:
+    """What the nodes hold at the start of a pass (a callback may destroy some of them during it)."""
+
+    nodes: list
+    subs: list
+    timers: list
+    guards: list
+    services: list
+    waitables: list
+    events: int  # event handles of the waitables
+    others: int  # other entities of waitables (action servers and clients)
 
 
 class DirectExecutor(SingleThreadedExecutor):
@@ -72,102 +88,109 @@ class DirectExecutor(SingleThreadedExecutor):
     def spin_once(self, timeout_sec: float | None = None) -> None:
         if self._is_shutdown or self._guard is None:
             return
-        nodes = self.get_nodes()
-        subs = [s for n in nodes for s in n.subscriptions]
-        timers = [t for n in nodes for t in n.timers]
-        guards = [g for n in nodes for g in n.guards]
-        services = [s for n in nodes for s in n.services]
-        waitables = [w for n in nodes for w in n.waitables]
-        events = 0
-        others = 0  # entities of waitables that are not events
-        for w in waitables:
-            e = w.get_num_entities()
-            events += e.num_events
-            others += e.num_subscriptions + e.num_guard_conditions + e.num_timers + e.num_clients + e.num_services
-        pending = False
-        if self._tasks:
-            with self._tasks_lock:
-                self._tasks = [t for t in self._tasks if not t[0].done()]
-                pending = bool(self._tasks)
-        if (pending or others or any(n._clients for n in nodes)  # rclpy's own list
-                or any(inspect.iscoroutinefunction(e.callback) for e in (*subs, *timers, *guards, *services))):
+        entities = self._entities()
+        if self._needs_rclpy_path(entities):
             super().spin_once(timeout_sec)  # see the module: rclpy's path, for this pass
             return
-        if self._cb_iter is not None:
-            # back from rclpy's path: let its generator go, and re-arm the guard conditions it had taken
-            # from a wait but not yet handled
-            self._cb_iter.close()
-            self._cb_iter = None
-            for g in guards:
-                if g._executor_triggered:  # rclpy's own flag
-                    g._executor_triggered = False
-                    g.trigger()
-        counts = (len(subs), len(guards) + 2, len(timers), 0, len(services), events)
-        if counts != self._wait_counts:
-            self._wait_set = _rclpy.WaitSet(*counts, self._context.handle)
-            self._wait_counts = counts
-        ws = self._wait_set
-        ws.clear_entities()
-        for s in subs:
-            ws.add_subscription(s.handle)
-        for g in guards:
-            ws.add_guard_condition(g.handle)
-        ws.add_guard_condition(self._guard.handle)
-        ws.add_guard_condition(self._sigint_gc.handle)
-        for t in timers:
-            ws.add_timer(t.handle)
-        for s in services:
-            ws.add_service(s.handle)
-        for w in waitables:
-            w.add_to_wait_set(ws)
+        self._back_from_rclpy_path(entities.guards)
+        ws = self._fill_wait_set(entities)
         ws.wait(_FOREVER if timeout_sec is None or timeout_sec < 0 else int(timeout_sec * 1e9))
         self.passes += 1
         if self._is_shutdown:
             return
         if not self._context.ok():
             raise ExternalShutdownException()
+        self._dispatch(ws, entities)
 
-        # a callback may destroy an entity that is still in this pass's lists: it is skipped
+    def _entities(self) -> _Entities:
+        nodes = self.get_nodes()
+        waitables = [w for n in nodes for w in n.waitables]
+        events = others = 0  # others: entities of waitables that are not events
+        for w in waitables:
+            e = w.get_num_entities()
+            events += e.num_events
+            others += e.num_subscriptions + e.num_guard_conditions + e.num_timers + e.num_clients + e.num_services
+        return _Entities(nodes, [s for n in nodes for s in n.subscriptions], [t for n in nodes for t in n.timers],
+                         [g for n in nodes for g in n.guards], [s for n in nodes for s in n.services], waitables,
+                         events, others)
+
+    def _needs_rclpy_path(self, e: _Entities) -> bool:
+        """Pending tasks, coroutine callbacks, clients or waitables with other entities: rclpy's own pass."""
+        pending = False
+        if self._tasks:
+            with self._tasks_lock:
+                self._tasks = [t for t in self._tasks if not t[0].done()]
+                pending = bool(self._tasks)
+        return bool(pending or e.others or any(n._clients for n in e.nodes)  # rclpy's own list
+                    or any(inspect.iscoroutinefunction(x.callback) for x in (*e.subs, *e.timers, *e.guards,
+                                                                                *e.services)))
+
+    def _back_from_rclpy_path(self, guards: list) -> None:
+        """After a pass of rclpy's: let its generator go, and re-arm the guard conditions it had taken from a
+        wait but not yet handled."""
+        if self._cb_iter is None:
+            return
+        self._cb_iter.close()
+        self._cb_iter = None
+        for g in guards:
+            if g._executor_triggered:  # rclpy's own flag
+                g._executor_triggered = False
+                g.trigger()
+
+    def _fill_wait_set(self, e: _Entities):
+        """The kept wait set (rebuilt only when the number of entities changes), holding this pass's entities."""
+        counts = (len(e.subs), len(e.guards) + 2, len(e.timers), 0, len(e.services), e.events)
+        if counts != self._wait_counts:
+            self._wait_set = _rclpy.WaitSet(*counts, self._context.handle)
+            self._wait_counts = counts
+        ws = self._wait_set
+        ws.clear_entities()
+        for s in e.subs:
+            ws.add_subscription(s.handle)
+        for g in e.guards:
+            ws.add_guard_condition(g.handle)
+        ws.add_guard_condition(self._guard.handle)
+        ws.add_guard_condition(self._sigint_gc.handle)
+        for t in e.timers:
+            ws.add_timer(t.handle)
+        for s in e.services:
+            ws.add_service(s.handle)
+        for w in e.waitables:
+            w.add_to_wait_set(ws)
+        return ws
+
+    def _dispatch(self, ws, e: _Entities) -> None:
+        """Run every ready entity's callback; one destroyed by an earlier callback of this pass is skipped."""
         ready = ws.get_ready_entities("timer")
-        for t in timers if ready else ():
-            try:
+        for t in e.timers if ready else ():
+            with contextlib.suppress(InvalidHandle):
                 if t.handle.pointer in ready and t.handle.is_timer_ready():
                     t.handle.call_timer()
                     t.callback()
-            except InvalidHandle:
-                pass
         ready = ws.get_ready_entities("subscription")
-        for s in subs if ready else ():
-            try:
+        for s in e.subs if ready else ():
+            with contextlib.suppress(InvalidHandle):
                 if s.handle.pointer in ready:
                     self._take(s)
-            except InvalidHandle:
-                pass
         ready = ws.get_ready_entities("guard_condition")
-        for g in guards if ready else ():
-            try:
+        for g in e.guards if ready else ():
+            with contextlib.suppress(InvalidHandle):
                 if g.handle.pointer in ready and g.callback is not None:
                     g.callback()
-            except InvalidHandle:
-                pass
         ready = ws.get_ready_entities("service")
-        for s in services if ready else ():
-            try:
+        for s in e.services if ready else ():
+            with contextlib.suppress(InvalidHandle):
                 if s.handle.pointer in ready:
                     request, header = s.handle.service_take_request(s.srv_type.Request)
                     if header is not None:
                         s.send_response(s.callback(request, s.srv_type.Response()), header)
-            except InvalidHandle:
-                pass
-        for w in waitables:
-            try:
+        for w in e.waitables:
+            with contextlib.suppress(InvalidHandle):
                 if w.is_ready(ws):
                     data = w.take_data()
                     for future in w._futures:  # as rclpy's own executor does
                         future._set_executor(self)
                     _run_to_end(w.execute(data))
-            except InvalidHandle:
-                pass
 
     def _take(self, sub: Subscription) -> None:
         """Up to max_per_subscription queued messages of one subscription, each to its callback."""

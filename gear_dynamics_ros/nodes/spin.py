@@ -172,22 +172,10 @@ def run_until_signal(make_node: Callable[..., Node], node_name: str, args: list[
         stop["signal"] = signum
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    executor = None
+    made: dict[str, Any] = {"node": None, "executor": None}
     status = 0
     try:
-        # the parameter files are checked before rcl parses them (its errors are many-line tracebacks)
-        command_line = CommandLineParameters.from_args(sys.argv if args is None else args)
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        if stop["signal"] is None:  # a signal during start-up: no node to make
-            node = closer.node = make_node(command_line=command_line)
-            executor = make_executor()
-            executor.add_node(node)
-        while stop["signal"] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        deadline = time.monotonic() + drain_s
-        while node is not None and rclpy.ok() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
+        _spin(make_node, make_executor, args, drain_s, stop, closer, made)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterError, InvalidParameterTypeException, InvalidParameterValueException, RCLError) as err:
@@ -196,26 +184,44 @@ def run_until_signal(make_node: Callable[..., Node], node_name: str, args: list[
         print(f"[FATAL] [{node_name}]: invalid parameters: {text}", file=sys.stderr, flush=True)
         status = 1
     finally:
-        stopping = watchdog.armed  # a signal came: bound every step from here on
-        if stopping:
-            watchdog.step("closing the node (its recording)", CLOSE_LIMIT_S)
-        closer.close()  # the file first: nothing below touches it
-        if stopping:
-            watchdog.step("releasing the executor's handles", STEP_LIMIT_S)
-        if executor is not None:
-            release_handles(executor)
-        if stopping:
-            watchdog.step("destroying the node", STEP_LIMIT_S)
-        if node is not None:
-            node.destroy_node()
-        if stopping:
-            watchdog.step("shutting rclpy down", STEP_LIMIT_S)
-        rclpy.try_shutdown()
+        _shut_down(made["node"], made["executor"], closer, watchdog)
         for s, handler in previous.items():
             signal.signal(s, handler)
-        if stopping:
+        if watchdog.armed:
             # the process exits next: its last garbage collections would walk the whole heap (numba, scipy),
             # seconds on a loaded machine, to free memory the exit frees anyway
             gc.freeze()
             watchdog.step("exiting the process", STEP_LIMIT_S)
     return status
+
+
+def _spin(make_node: Callable[..., Node], make_executor: Callable[[], Executor], args: list[str] | None,
+          drain_s: float, stop: dict[str, int | None], closer: _Closer, made: dict[str, Any]) -> None:
+    """Start rclpy and the node (unless a signal came first), spin until a signal, then drain."""
+    # the parameter files are checked before rcl parses them (its errors are many-line tracebacks)
+    command_line = CommandLineParameters.from_args(sys.argv if args is None else args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if stop["signal"] is not None:  # a signal during start-up: no node to make
+        return
+    node = made["node"] = closer.node = make_node(command_line=command_line)
+    executor = made["executor"] = make_executor()
+    executor.add_node(node)
+    while stop["signal"] is None and rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+    deadline = time.monotonic() + drain_s
+    while rclpy.ok() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+
+
+def _shut_down(node: Node | None, executor: Executor | None, closer: _Closer, watchdog: StopWatchdog) -> None:
+    """The node's close() (its recording first: nothing after touches it), the executor, the node, rclpy; each
+    step bounded by the watchdog once a signal came."""
+    stopping = watchdog.armed
+    for what, limit, action in (
+            ("closing the node (its recording)", CLOSE_LIMIT_S, closer.close),
+            ("releasing the executor's handles", STEP_LIMIT_S, lambda: executor and release_handles(executor)),
+            ("destroying the node", STEP_LIMIT_S, lambda: node and node.destroy_node()),
+            ("shutting rclpy down", STEP_LIMIT_S, rclpy.try_shutdown)):
+        if stopping:
+            watchdog.step(what, limit)
+        action()

@@ -174,7 +174,8 @@ RCLPY_INTERNALS = [
 ]
 #: underscore names in executor.py and spin.py that are not rclpy's: the package's own, and os._exit
 NOT_RCLPY = {"_max_take", "_wait_set", "_wait_counts", "_take", "_backstop", "_close", "_done", "_lock", "_name",
-             "_say", "_step", "_watch", "_exit"}
+             "_say", "_step", "_watch", "_exit", "_back_from_rclpy_path", "_dispatch", "_entities", "_fill_wait_set",
+             "_needs_rclpy_path", "_spin", "_shut_down"}
 
 
 def test_installed_rclpy_has_the_internals_the_direct_executor_uses(ros_env):
