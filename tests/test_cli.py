@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .conftest import PAPER_CHANNELS
+from tests.support import PAPER_CHANNELS
 
 REPO = Path(__file__).resolve().parents[1]
 

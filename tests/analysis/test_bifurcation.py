@@ -14,8 +14,7 @@ from gear_dynamics_ros.analysis.bifurcation import SweepSettings, orbit_diagram,
 from gear_dynamics_ros.analysis.sections import lyapunov, poincare_section
 from gear_dynamics_ros.model.parameters import ParameterError, load_parameters
 from gear_dynamics_ros.solver.stepper import MeshStepper
-
-from ..conftest import PAPER, ROOT
+from tests.support import PAPER, ROOT
 
 FAST = SweepSettings("xi", transient_periods=300, points=60, lyapunov_periods=200)
 

@@ -19,8 +19,8 @@ from gear_dynamics_ros.analysis.sections import lyapunov, record_reference, twin
 from gear_dynamics_ros.cli import main
 from gear_dynamics_ros.model.parameters import load_parameters
 from gear_dynamics_ros.solver.stepper import MeshStepper
+from tests.support import PAPER
 
-from ..conftest import PAPER
 from .test_bifurcation import run_cli
 
 ISSUE = SweepSettings("xi", transient_periods=200, points=50, lyapunov_periods=100)

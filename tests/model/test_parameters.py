@@ -22,10 +22,8 @@ from gear_dynamics_ros.model.parameters import (
     read_parameter_file,
     validate,
 )
+from tests.support import PAPER, PHYSICAL
 
-from ..conftest import PAPER, PHYSICAL
-
-# ---- Table 1 (MODEL.md section 6), stage 1, by hand --------------------------
 I_S1, I_P1, I_C1 = 6.355e-4, 0.005, 0.053
 R_BS1, R_BP1, R_BC1 = 0.033, 0.058, 0.092
 K_SP1 = 4.5e8

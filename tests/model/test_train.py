@@ -21,10 +21,8 @@ from gear_dynamics_ros.model.train import (
     dimensional_scales,
     stage_frequency_ratios,
 )
+from tests.support import PAPER, PAPER_CHANNELS, PHYSICAL
 
-from ..conftest import PAPER, PAPER_CHANNELS, PHYSICAL
-
-# ---- Table 1 (MODEL.md section 6) --------------------------------------------
 TABLE = {
     # stage: (I_s, I_p, I_r, I_c, r_bs, r_bp, r_br, r_bc, k_sp, k_rp, Z_s, Z_r)
     1: (6.355e-4, 0.005, 1.67, 0.053, 0.033, 0.058, 0.150, 0.092, 4.5e8, 5.1e8, 14, 64),

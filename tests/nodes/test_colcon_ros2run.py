@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import ROOT
+from tests.support import ROOT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

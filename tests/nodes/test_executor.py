@@ -191,9 +191,7 @@ def test_installed_rclpy_has_the_internals_the_direct_executor_uses(ros_env):
     from rclpy.task import Future
     from std_msgs.msg import Int64
 
-    from tests.nodes.conftest import ROOT
-
-    # the list above covers every underscore attribute those two files use
+    from tests.support import ROOT
     used = set()
     for name in ("executor.py", "spin.py"):
         used |= set(re.findall(r"\.(_[A-Za-z]\w*)", (ROOT / "gear_dynamics_ros" / "nodes" / name).read_text()))

@@ -12,7 +12,7 @@ import pytest
 
 from gear_dynamics_ros.model.parameters import ParameterError, node_blocks
 from gear_dynamics_ros.nodes.parameter_gate import CommandLineParameters
-from tests.nodes.conftest import MATCH_TIMEOUT_S, ROOT
+from tests.support import MATCH_TIMEOUT_S, ROOT
 
 NODES = ("sim_node", "analysis_node", "recorder_node")
 #: a node that refuses its parameters must say so well before it could stream (import + declare: seconds)

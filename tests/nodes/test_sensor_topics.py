@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from .conftest import MATCH_TIMEOUT_S
+from tests.support import MATCH_TIMEOUT_S
 
 pytestmark = pytest.mark.ros
 

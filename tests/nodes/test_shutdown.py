@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from gear_dynamics_ros.nodes.spin import BACKSTOP_S, STEP_LIMIT_S, STUCK_STATUS
-from tests.nodes.conftest import ROOT
+from tests.support import ROOT
 
 pytestmark = pytest.mark.ros
 

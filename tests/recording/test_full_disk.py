@@ -10,9 +10,7 @@ import pytest
 
 from gear_dynamics_ros.recording.reader import read_messages
 from gear_dynamics_ros.recording.writer import McapRecorder
-
-from .conftest import float_array, serialize
-from .test_writer import new_recorder
+from tests.support import float_array, new_recorder, serialize
 
 T0 = 1_700_000_000_000_000_000
 

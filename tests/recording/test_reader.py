@@ -8,8 +8,7 @@ import pytest
 
 from gear_dynamics_ros.recording.errors import RecordingError
 from gear_dynamics_ros.recording.reader import McapRecording, ReadReport, read_messages, recover
-
-from .test_writer import fill, new_recorder
+from tests.support import fill, new_recorder
 
 
 @pytest.fixture(scope="module")

@@ -13,10 +13,9 @@ import pytest
 
 from gear_dynamics_ros.recording.reader import ReadReport, is_finalised, read_messages, recover, recover_unfinished
 from gear_dynamics_ros.recording.writer import LATCHED_COPIES, McapRecorder, _McapFile
-from tests.analysis_node.conftest import make_inprocess  # noqa: F401 (fixture)
+from tests.support import FLOAT_ARRAY, ROOT, fill, float_array, new_recorder, serialize
 
-from .conftest import FLOAT_ARRAY, ROOT, float_array, serialize
-from .test_writer import KILL_CHILD, fill, new_recorder
+from .test_writer import KILL_CHILD
 
 T0 = 1_700_000_000_000_000_000
 
@@ -139,7 +138,7 @@ def test_a_recovered_file_carries_the_metadata_a_finished_one_does(tmp_path, mon
                         lambda self: [("closing.test", {"messages": str(self.message_count)})])
     from std_msgs.msg import String
 
-    from .test_standalone_files import latched_qos
+    from tests.support import latched_qos
 
     rec = McapRecorder(tmp_path / "rec", split_size_bytes=8000, chunk_size=2000, compression="none")
     rec.add_topic("/samples", FLOAT_ARRAY)
@@ -197,7 +196,7 @@ def test_recover_unfinished_takes_only_killed_files_of_the_prefix(tmp_path, env)
 
 
 @pytest.fixture
-def make_recorder(make_inprocess):  # noqa: F811 (the imported fixture)
+def make_recorder(make_inprocess):
     from gear_dynamics_ros.nodes.recorder_node import RecorderNode
 
     return lambda **overrides: make_inprocess(RecorderNode, **overrides)

@@ -14,8 +14,7 @@ import yaml
 
 from gear_dynamics_ros.recording.reader import recover
 from gear_dynamics_ros.recording.writer import McapRecorder
-
-from .conftest import DIAGNOSTICS, FLOAT_ARRAY, diagnostics, float_array, serialize
+from tests.support import DIAGNOSTICS, FLOAT_ARRAY, diagnostics, float_array, serialize
 
 T0 = 1_700_000_000_000_000_000
 EXPECTED_KEYS = ["version", "storage_identifier", "duration", "starting_time", "message_count",

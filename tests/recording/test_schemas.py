@@ -17,8 +17,7 @@ from gear_dynamics_ros.recording.schemas import (
     qos_profiles_from_yaml,
     type_hash,
 )
-
-from .conftest import DIAGNOSTICS, FLOAT_ARRAY, diagnostics, float_array, serialize
+from tests.support import DIAGNOSTICS, FLOAT_ARRAY, diagnostics, float_array, serialize
 
 SEP = "=" * 80
 

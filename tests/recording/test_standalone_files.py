@@ -12,20 +12,13 @@ import pytest
 
 from gear_dynamics_ros.recording.reader import ReadReport, read_messages
 from gear_dynamics_ros.recording.writer import LATCHED_COPIES, McapRecorder
-from tests.analysis_node.conftest import make_inprocess  # noqa: F401 (fixture)
+from tests.support import FLOAT_ARRAY, MATCH_TIMEOUT_S, ROOT, float_array, latched_qos, serialize
 
-from .conftest import FLOAT_ARRAY, MATCH_TIMEOUT_S, ROOT, float_array, serialize
 from .test_writer import RLIMIT_CHILD
 
 T0 = 1_700_000_000_000_000_000
 STRING = "std_msgs/msg/String"
 BATCH_NS = 10_000_000  # 100 batches per second of log time, as sim_node sends them
-
-
-def latched_qos():
-    from rclpy.qos import DurabilityPolicy, QoSProfile
-
-    return QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def summary_of(path):
@@ -158,9 +151,9 @@ def test_a_latched_message_dropped_while_failing_starts_the_next_file(tmp_path):
 def _sim_stream(directory: Path, **split) -> McapRecorder:
     """sim_node's description (latched) and 60 batches of 512 samples (0.6 s of log time), recorded with split."""
     from gear_dynamics_ros.nodes.mcap_recording import DATA_QOS, LATCHED_QOS
-    from tests.analysis_node.test_analysis_node_inprocess import _stream_messages
+    from tests.support import stream_messages
 
-    desc, batches = _stream_messages(60)
+    desc, batches = stream_messages(60)
     rec = McapRecorder(directory, **split)
     rec.add_topic("/mesh_displacement", FLOAT_ARRAY, DATA_QOS)
     rec.add_topic("/mesh_displacement/description", STRING, LATCHED_QOS)
@@ -203,9 +196,7 @@ def test_a_later_split_file_replays_alone_with_its_description(tmp_path, ros_env
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
 
-    from tests.nodes.conftest import Probe
-
-    from .test_replay import Replay, subscribe_latched
+    from tests.support import Probe, Replay, subscribe_latched
 
     rec = _sim_stream(tmp_path / "rec", split_duration_s=0.2)
     last = rec.files[-1]
@@ -231,7 +222,7 @@ def test_a_later_split_file_replays_alone_with_its_description(tmp_path, ros_env
 
 
 @pytest.fixture
-def make_recorder(make_inprocess):  # noqa: F811 (the imported fixture)
+def make_recorder(make_inprocess):
     from gear_dynamics_ros.nodes.recorder_node import RecorderNode
 
     return lambda **overrides: make_inprocess(RecorderNode, **overrides)
@@ -242,10 +233,9 @@ def test_record_off_and_on_again_starts_with_the_latched_state(make_recorder, tm
     """recorder_node: a description that came while recording was off starts the next file."""
     from rclpy.parameter import Parameter
 
-    from tests.analysis_node.conftest import feed
-    from tests.analysis_node.test_analysis_node_inprocess import _stream_messages
+    from tests.support import feed, stream_messages
 
-    desc, batches = _stream_messages(4)
+    desc, batches = stream_messages(4)
     node = make_recorder(record_dir=str(tmp_path / "rec"))
     feed(node, "/mesh_displacement/description", desc, stamp_ns=T0)
     feed(node, "/mesh_displacement", batches[0], stamp_ns=T0 + 1)

@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -16,32 +15,9 @@ from gear_dynamics_ros.recording.errors import RecordingError
 from gear_dynamics_ros.recording.reader import ReadReport, read_messages, recover
 from gear_dynamics_ros.recording.schemas import message_definition, qos_profiles_from_yaml, type_hash
 from gear_dynamics_ros.recording.writer import McapRecorder
-
-from .conftest import DIAGNOSTICS, FLOAT_ARRAY, ROOT, diagnostics, float_array, serialize
+from tests.support import DIAGNOSTICS, FLOAT_ARRAY, ROOT, fill, float_array, new_recorder, serialize
 
 T0 = 1_700_000_000_000_000_000  # ns
-
-
-def fill(rec: McapRecorder, n: int, dt_ns: int = 10_000_000, size: int = 64) -> list[tuple]:
-    """n arrays on /samples, a DiagnosticArray every 10th; returns (topic, log, publish, payload index) in order."""
-    written = []
-    for i in range(n):
-        log = T0 + i * dt_ns
-        assert rec.write("/samples", serialize(float_array(i, size)), log, log - 1000)
-        written.append(("/samples", log, log - 1000, i))
-        if i % 10 == 0:
-            assert rec.write("/diagnostics", serialize(diagnostics(i)), log + 1, log)
-            written.append(("/diagnostics", log + 1, log, i))
-    return written
-
-
-def new_recorder(directory: Path, **kwargs) -> McapRecorder:
-    from rclpy.qos import QoSProfile
-
-    rec = McapRecorder(directory, **kwargs)
-    rec.add_topic("/samples", FLOAT_ARRAY, QoSProfile(depth=50))
-    rec.add_topic("diagnostics", DIAGNOSTICS)  # a leading '/' is added
-    return rec
 
 
 def check_same(got: list, written: list, size: int = 64) -> None:
@@ -244,7 +220,7 @@ import json, resource, signal, sys
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # EFBIG instead of being killed
 resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))   # per file
 sys.path.insert(0, ".")
-from tests.recording.conftest import float_array, serialize
+from tests.support import float_array, serialize
 from gear_dynamics_ros.recording.writer import McapRecorder
 rec = McapRecorder(sys.argv[1], chunk_size=16384, compression="none")
 rec.add_topic("/samples", "std_msgs/msg/Float64MultiArray")
@@ -282,7 +258,7 @@ def test_file_size_limit_in_a_subprocess(tmp_path, env):
 KILL_CHILD = r"""
 import sys
 sys.path.insert(0, ".")
-from tests.recording.conftest import float_array, serialize
+from tests.support import float_array, serialize
 from gear_dynamics_ros.recording.writer import McapRecorder
 rec = McapRecorder(sys.argv[1], chunk_size=1 << 30, chunk_duration_s=0)
 rec.add_topic("/samples", "std_msgs/msg/Float64MultiArray")

@@ -11,8 +11,7 @@ from gear_dynamics_ros.model.parameters import ParameterError, load_parameters
 from gear_dynamics_ros.sensor.accelerometer import AccelerometerSpec
 from gear_dynamics_ros.sensor.chain import SensorChain
 from gear_dynamics_ros.solver.stepper import MeshStepper
-
-from ..conftest import PAPER
+from tests.support import PAPER
 
 FS = 51200.0
 BASE = ["xi=0.12"]

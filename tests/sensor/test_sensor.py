@@ -14,8 +14,7 @@ from gear_dynamics_ros.sensor.chain import SensorChain
 from gear_dynamics_ros.sensor.indicators import condition_indicators
 from gear_dynamics_ros.sensor.physical import backlash_function
 from gear_dynamics_ros.solver.stepper import MeshStepper
-
-from ..conftest import PAPER
+from tests.support import PAPER
 
 FS = 51200.0
 

@@ -10,8 +10,7 @@ import reference_model
 
 from gear_dynamics_ros.model.parameters import load_parameters
 from gear_dynamics_ros.solver.stepper import MeshStepper
-
-from ..conftest import PAPER
+from tests.support import PAPER
 
 W_D = 33848.918  # rad/s, MODEL.md section 5 (checked in tests/model)
 

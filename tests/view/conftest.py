@@ -1,29 +1,20 @@
-"""Fixtures of the view tests: sim_node (and analysis_node) from tests/analysis_node/conftest.py, view_node as a
+"""Fixtures of the view tests: sim_node (and analysis_node) from tests/conftest.py, view_node as a
 process of its own on a port the system picks (port:=0; the URL is read from its log), and a Foxglove protocol
 client on 127.0.0.1."""
 
 from __future__ import annotations
 
 import re
-import socket
 import time
 from typing import Any
 
 import pytest
 
-from tests.analysis_node.conftest import AnalysisProcess, nodes, ros_env  # noqa: F401 (fixtures)
-from tests.nodes.conftest import ROOT, launch  # noqa: F401 (fixture)
+from tests.support import AnalysisProcess
 
 from .client import FoxgloveClient
 
 URL_LINE = re.compile(r"serving the Foxglove WebSocket protocol at (ws://127\.0\.0\.1:\d+)")
-
-
-def free_port() -> int:
-    """A TCP port free on 127.0.0.1 just now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for_url(proc: AnalysisProcess, timeout: float = 60.0) -> str:
@@ -40,7 +31,7 @@ def wait_for_url(proc: AnalysisProcess, timeout: float = 60.0) -> str:
 
 
 @pytest.fixture
-def view(ros_env):  # noqa: F811 (the imported fixture)
+def view(ros_env):
     """view(*ros_args) -> (view_node process, its URL); the process and any clients are ended after the test."""
     started: list[Any] = []
 

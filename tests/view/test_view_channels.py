@@ -80,7 +80,7 @@ def test_non_finite_numbers_go_out_as_null():
 
 def description() -> dict:
     """A stream description as sim_node publishes it (the paper train's channels, sensor outputs on)."""
-    from tests.conftest import PAPER_CHANNELS
+    from tests.support import PAPER_CHANNELS
 
     doc = messages.stream_description(PAPER_CHANNELS, FS, 33848.9, 5e-6, {"xi": 0.1, "input_speed": 3123.5})
     doc["sensor_topics"] = {name: {"columns": cols, "unit": messages.SENSOR_UNITS[name]}

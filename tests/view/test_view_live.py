@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from .conftest import ROOT, free_port
+from tests.support import ROOT, free_port
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from gear_dynamics_ros.nodes import view_channels as vc
-
-from .conftest import ROOT
+from tests.support import ROOT
 
 pytestmark = pytest.mark.ros
 

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from .conftest import ROOT
+from tests.support import ROOT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from .conftest import feed as _feed
-from .conftest import wait_for_writer
+from tests.support import feed as _feed
+from tests.support import stream_messages, wait_for_writer
 
 pytestmark = pytest.mark.ros
 
@@ -37,29 +35,6 @@ def test_spectrum_message_round_trip():
     np.testing.assert_array_equal(rows[:, cols.index("x_s1p1")], psd[:, 1])
 
 
-def _stream_messages(n_batches: int, k0: int = 0):
-    """Serialized description and batches of a synthetic stream (a 1828 Hz sine on x_r1p1)."""
-    from rclpy.serialization import serialize_message
-
-    from gear_dynamics_ros.model.parameters import default_preset_path, read_parameter_file
-    from gear_dynamics_ros.model.train import channel_names
-    from gear_dynamics_ros.nodes import messages
-
-    channels = channel_names([3, 4])
-    params = read_parameter_file(default_preset_path("paper"))
-    params["input_speed"] = 1000.0
-    desc = serialize_message(messages.pack_description(
-        messages.stream_description(channels, RATE, 33848.918, 5e-6, params)))
-    batches = []
-    for b in range(n_batches):
-        k = np.arange(k0 + 512 * b, k0 + 512 * (b + 1))
-        t = k / RATE
-        x = np.zeros((512, 15))
-        x[:, channels.index("x_r1p1")] = np.sin(2 * math.pi * 1828.2 * t)
-        batches.append(serialize_message(messages.pack_samples(t, x, x)))
-    return desc, batches
-
-
 @pytest.fixture
 def make_node(make_inprocess):
     from gear_dynamics_ros.nodes.analysis_node import AnalysisNode
@@ -77,7 +52,7 @@ def test_unknown_channel_is_refused_naming_the_allowed_ones(make_node):
     from rclpy.parameter import Parameter
 
     node = make_node(record=False)
-    desc, _ = _stream_messages(0)
+    desc, _ = stream_messages(0)
     _feed(node, "/mesh_displacement/description", desc)
     result = node.set_parameters([Parameter("spectrum_channels", value=["x_r1p1", "x_nope"])])[0]
     assert not result.successful
@@ -107,7 +82,7 @@ def test_unwritable_directory_is_an_error_the_analysis_goes_on_and_retry_recover
     assert status.level == DiagnosticStatus.ERROR
     assert "not_a_directory" in values["last_error"] and status.message == values["last_error"]
 
-    desc, batches = _stream_messages(40)
+    desc, batches = stream_messages(40)
     _feed(node, "/mesh_displacement/description", desc)
     for b in batches[:25]:
         _feed(node, "/mesh_displacement", b)
@@ -140,7 +115,7 @@ def test_record_can_be_switched_at_runtime(make_node, tmp_path):
 
     pytest.importorskip("gear_dynamics_ros.recording.writer")
     node = make_node(record=True, record_dir=str(tmp_path / "rec"))
-    desc, batches = _stream_messages(4)
+    desc, batches = stream_messages(4)
     _feed(node, "/mesh_displacement/description", desc)
     _feed(node, "/mesh_displacement", batches[0])
     assert node.set_parameters([Parameter("record", value=False)])[0].successful

@@ -12,33 +12,13 @@ from pathlib import Path
 import pytest
 
 from gear_dynamics_ros.recording.writer import McapRecorder
-
-from .conftest import FLOAT_ARRAY, MATCH_TIMEOUT_S, ROOT, Probe, float_array, serialize
+from tests.support import FLOAT_ARRAY, MATCH_TIMEOUT_S, ROOT, Probe, Replay, float_array, serialize, subscribe_latched
 
 pytestmark = pytest.mark.ros
 
 T0 = 1_750_000_000_000_000_000
 #: irregular gaps (ms) between recorded messages: 40 messages over about 2 s
 GAPS_MS = [20, 80, 35, 60, 45, 70, 25, 55, 50, 40] * 4
-
-
-class Replay:
-    def __init__(self, env: dict[str, str], logs: Path, *args: str):
-        self.stderr_path = logs / f"replay_{time.monotonic_ns()}.stderr"
-        with open(self.stderr_path, "wb") as err:
-            self.proc = subprocess.Popen([sys.executable, "-m", "gear_dynamics_ros.nodes.replay", *args], cwd=ROOT,
-                                         env=env, stdout=subprocess.DEVNULL, stderr=err)
-
-    def stderr(self) -> str:
-        return self.stderr_path.read_text(errors="replace")
-
-    def wait(self, timeout: float = 30) -> int:
-        return self.proc.wait(timeout=timeout)
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(timeout=10)
 
 
 @pytest.fixture
@@ -87,16 +67,6 @@ def subscribe_samples(probe: Probe, topic: str = "/samples") -> list[tuple[float
     got: list[tuple[float, float]] = []
     probe.subs[topic] = probe.node.create_subscription(
         Float64MultiArray, topic, lambda m: got.append((time.monotonic(), m.data[0])), QoSProfile(depth=1000))
-    return got
-
-
-def subscribe_latched(probe: Probe, topic: str = "/desc") -> list[str]:
-    from rclpy.qos import DurabilityPolicy, QoSProfile
-    from std_msgs.msg import String
-
-    got: list[str] = []
-    probe.subs[topic] = probe.node.create_subscription(
-        String, topic, lambda m: got.append(m.data), QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     return got
 
 

@@ -1,7 +1,7 @@
 """sim_node -> recorder_node (beside analysis_node) -> MCAP, read back independently, replayed; SIGTERM
 finalises, SIGKILL recovers. (analysis_node recording in its own process: test_analysis_node.py.)
 
-Everything runs over real DDS in separate processes (fixtures in tests/analysis_node/conftest.py).
+Everything runs over real DDS in separate processes (fixtures in tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from .conftest import MATCH_TIMEOUT_S, ROOT
+from tests.support import MATCH_TIMEOUT_S, ROOT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -12,9 +12,7 @@ import pytest
 
 from gear_dynamics_ros.recording.schemas import message_class
 from gear_dynamics_ros.recording.writer import McapRecorder
-
-from .conftest import DIAGNOSTICS, FLOAT_ARRAY, MATCH_TIMEOUT_S, ROOT, Probe, SimProcess
-from .test_writer import fill, new_recorder
+from tests.support import DIAGNOSTICS, FLOAT_ARRAY, MATCH_TIMEOUT_S, ROOT, Probe, SimProcess, fill, new_recorder
 
 RATE = 51200.0
 BATCH_RATE = 100  # sim_node's default batches per second

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from .conftest import feed, wait_for_writer
-from .test_analysis_node_inprocess import _stream_messages
+from tests.support import feed, stream_messages, wait_for_writer
 
 pytestmark = pytest.mark.ros
 
@@ -46,8 +45,8 @@ def test_recorder_counts_gaps_and_restarts_and_records_every_topic(make_recorder
     assert {"/mesh_displacement", "/poincare", "/mesh_physical", "/accelerometer", "/tachometer/pulses", "/speed",
             "/damping", "/spectrum", "/motion", "/diagnostics", "/clock",
             "/mesh_displacement/description"} == names == {node.resolve_topic_name(t[0]) for t in recorded_topics()}
-    desc, batches = _stream_messages(6)
-    _, restart = _stream_messages(1)
+    desc, batches = stream_messages(6)
+    _, restart = stream_messages(1)
     _feed(node, "/mesh_displacement/description", desc)
     for b in batches[:3] + batches[4:]:  # batch 3 (512 samples) never arrives
         _feed(node, "/mesh_displacement", b)
@@ -90,7 +89,7 @@ def test_recorder_unwritable_directory_is_reported_and_retry_recovers(make_recor
     status, values = _recording(node)
     assert status.level == DiagnosticStatus.ERROR
     assert "not_a_directory" in values["last_error"] and status.message == values["last_error"]
-    desc, batches = _stream_messages(6)
+    desc, batches = stream_messages(6)
     _feed(node, "/mesh_displacement/description", desc)
     _feed(node, "/mesh_displacement", batches[0])  # nowhere to go: dropped, the node goes on
     wait_for_writer(node)  # taken (and dropped) by the writer thread before the retry below
