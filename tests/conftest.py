@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from tests.support import PAPER, PROFILE, AnalysisProbe, AnalysisProcess, Probe, SimProcess, plain_env
+from tests.support import PAPER, PROFILE, AnalysisProbe, AnalysisProcess, Probe, SimProcess, clean_up, plain_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -53,11 +53,7 @@ def launch(ros_env):
         return sim, probe
 
     yield start
-    for thing in reversed(started):
-        if isinstance(thing, SimProcess):
-            thing.kill()
-        else:
-            thing.close()
+    clean_up(started)
 
 
 @pytest.fixture
@@ -110,11 +106,7 @@ def nodes(ros_env):
         return sim, analysis, probe
 
     yield start
-    for thing in reversed(started):
-        if isinstance(thing, SimProcess):
-            thing.kill()
-        else:
-            thing.close()
+    clean_up(started)
 
 
 @pytest.fixture

@@ -3,33 +3,21 @@
 from __future__ import annotations
 
 import os
-import subprocess
 from pathlib import Path
 
 import pytest
 
 from gear_dynamics_ros.recording.reader import read_messages
 from gear_dynamics_ros.recording.writer import McapRecorder
-from tests.support import float_array, new_recorder, serialize
+from tests.support import float_array, mounted_tmpfs, new_recorder, serialize
 
 T0 = 1_700_000_000_000_000_000
 
 
 @pytest.fixture
 def small_tmpfs(tmp_path):
-    mountpoint = tmp_path / "small"
-    mountpoint.mkdir()
-    try:
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mountpoint)], check=False,
-                              capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired) as err:
-        pytest.skip(f"cannot mount a tmpfs: {err}")
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs: {done.stderr.strip()}")
-    try:
+    with mounted_tmpfs(tmp_path / "small", "1m") as mountpoint:
         yield mountpoint
-    finally:
-        subprocess.run(["umount", "-l", str(mountpoint)], check=False, capture_output=True, timeout=10)
 
 
 def free_bytes(path: Path) -> int:

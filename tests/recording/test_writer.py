@@ -15,7 +15,7 @@ from gear_dynamics_ros.recording.errors import RecordingError
 from gear_dynamics_ros.recording.reader import ReadReport, read_messages, recover
 from gear_dynamics_ros.recording.schemas import message_definition, qos_profiles_from_yaml, type_hash
 from gear_dynamics_ros.recording.writer import McapRecorder
-from tests.support import DIAGNOSTICS, FLOAT_ARRAY, ROOT, fill, float_array, new_recorder, serialize
+from tests.support import DIAGNOSTICS, FLOAT_ARRAY, ROOT, fill, float_array, mounted_tmpfs, new_recorder, serialize
 
 T0 = 1_700_000_000_000_000_000  # ns
 
@@ -179,19 +179,8 @@ def check_after_failure(rec: McapRecorder) -> int:
 
 @pytest.fixture
 def tiny_tmpfs(tmp_path):
-    mountpoint = tmp_path / "tiny"
-    mountpoint.mkdir()
-    try:
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mountpoint)], check=False,
-                              capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired) as err:
-        pytest.skip(f"cannot mount a tmpfs: {err}")
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs: {done.stderr.strip()}")
-    try:
+    with mounted_tmpfs(tmp_path / "tiny", "256k") as mountpoint:
         yield mountpoint
-    finally:
-        subprocess.run(["umount", "-l", str(mountpoint)], check=False, capture_output=True, timeout=10)
 
 
 def test_full_disk_on_a_tiny_tmpfs(tiny_tmpfs):
