@@ -85,6 +85,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--colcon-prefix", type=Path, help="install/gear_dynamics_ros of a colcon workspace")
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--json", action="store_true", help="also print every run as JSON")
     args = parser.parse_args()
     paths = {"venv (scripts/bootstrap.sh)": ([str(ROOT / ".venv" / "bin" / "sim_node")], dict(os.environ))}
     if args.colcon_prefix:
@@ -92,14 +93,16 @@ def main() -> int:
         paths["colcon build (ros2 run path)"] = ([str(prefix / "lib" / "gear_dynamics_ros" / "sim_node")],
                                                 ament_env(prefix))
     results = {}
+    print("| install path | first message after launch (s), each run | median (s) | samples dropped in the first 3 s |")
+    print("|---|---|---|---|")
     for name, (command, env) in paths.items():
         runs = [first_message(command, env) for _ in range(args.runs)]
         results[name] = runs
         firsts = sorted(r["first_message_s"] for r in runs)
-        print(f"{name}: first message after {', '.join(f'{f:.2f}' for f in firsts)} s "
-              f"(median {firsts[len(firsts) // 2]:.2f} s); dropped in the first 3 s: "
-              f"{[r['dropped_samples_first_3s'] for r in runs]}")
-    print(json.dumps(results))
+        print(f"| {name} | {', '.join(f'{f:.2f}' for f in firsts)} | {firsts[len(firsts) // 2]:.2f} | "
+              f"{', '.join(str(r['dropped_samples_first_3s']) for r in runs)} |")
+    if args.json:
+        print(json.dumps(results))
     return 0
 
 
