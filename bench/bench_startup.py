@@ -1,10 +1,11 @@
 """Time from a node's launch to its first mesh_displacement message, for each way the package is installed.
 
-    .venv/bin/python bench/bench_startup.py [--colcon-prefix install/gear_dynamics_ros] [--runs 3]
+    .venv/bin/python bench/bench_startup.py [--colcon-prefix install/gear_dynamics_ros] [--pip-target DIR] [--runs 3]
 
 Install paths: the venv of scripts/bootstrap.sh (``.venv/bin/sim_node``) and, with --colcon-prefix,
 a plain ``colcon build`` (the ament prefix's ``lib/gear_dynamics_ros/sim_node``, which
-``ros2 run gear_dynamics_ros sim_node`` starts). For each start it also reports the samples the
+``ros2 run gear_dynamics_ros sim_node`` starts) and, with --pip-target, a bare ``pip install``
+followed by its one-line warm-up. For each start it also reports the samples the
 node dropped in its first seconds (its /diagnostics ``dropped_samples``: anything compiled or
 loaded after the real-time clock started shows there). Loopback only, a random ROS_DOMAIN_ID.
 """
@@ -32,6 +33,18 @@ def ament_env(prefix: Path) -> dict[str, str]:
     env["AMENT_PREFIX_PATH"] = os.pathsep.join([str(prefix), env.get("AMENT_PREFIX_PATH", sys.prefix)])
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(site), env.get("PYTHONPATH")]))
     return env
+
+
+def pip_target_install(target: Path) -> tuple[list[str], dict[str, str]]:
+    """A bare pip install of this repository into target and its warm-up; (sim_node command, environment)."""
+    if target.exists():
+        raise SystemExit(f"--pip-target {target}: exists; give a new directory")
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(target), str(ROOT)],
+                   check=True)
+    env = dict(os.environ, PYTHONPATH=str(target))
+    subprocess.run([sys.executable, "-m", "gear_dynamics_ros.cli", "warmup"], env=env, cwd=target, check=True,
+                   stdout=subprocess.DEVNULL)
+    return [sys.executable, "-m", "gear_dynamics_ros.nodes.sim_node"], env
 
 
 def first_message(command: list[str], env: dict[str, str], timeout: float = 600.0) -> dict[str, float]:
@@ -85,6 +98,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--colcon-prefix", type=Path, help="install/gear_dynamics_ros of a colcon workspace")
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--pip-target", type=Path, metavar="DIR",
+                        help="also a bare pip install: `pip install --no-deps --target DIR .` of this repository, then "
+                             "its one-line warm-up (DIR must not exist)")
     parser.add_argument("--json", action="store_true", help="also print every run as JSON")
     args = parser.parse_args()
     paths = {"venv (scripts/bootstrap.sh)": ([str(ROOT / ".venv" / "bin" / "sim_node")], dict(os.environ))}
@@ -92,6 +108,8 @@ def main() -> int:
         prefix = args.colcon_prefix.resolve()
         paths["colcon build (ros2 run path)"] = ([str(prefix / "lib" / "gear_dynamics_ros" / "sim_node")],
                                                 ament_env(prefix))
+    if args.pip_target:
+        paths["pip install --target, then gear-dynamics warmup"] = pip_target_install(args.pip_target.resolve())
     results = {}
     print("| install path | first message after launch (s), each run | median (s) | samples dropped in the first 3 s |")
     print("|---|---|---|---|")
