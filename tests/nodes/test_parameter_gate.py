@@ -14,7 +14,7 @@ from gear_dynamics_ros.model.parameters import ParameterError, node_blocks
 from gear_dynamics_ros.nodes.parameter_gate import CommandLineParameters
 from tests.support import MATCH_TIMEOUT_S, ROOT
 
-NODES = ("sim_node", "analysis_node", "recorder_node")
+NODES = ("sim_node", "analysis_node", "recorder_node", "view_node")
 #: a node that refuses its parameters must say so well before it could stream (import + declare: seconds)
 REFUSAL_TIMEOUT_S = 60
 
@@ -98,7 +98,7 @@ def test_bad_files_are_one_line_errors(tmp_path, content, needles):
 @pytest.mark.parametrize("node", NODES)
 def test_unknown_key_in_own_block_refuses_start(ros_env, tmp_path, node):
     key, near = {"sim_node": ("xii", "xi"), "analysis_node": ("welch_lenght", "welch_length"),
-                 "recorder_node": ("record_dirr", "record_dir")}[node]
+                 "recorder_node": ("record_dirr", "record_dir"), "view_node": ("waveform_rat", "waveform_rate")}[node]
     bad = write(tmp_path, "bad.yaml", f"{node}:\n  ros__parameters:\n    {key}: 1\n")
     result = run_node(node, ros_env["env"], "--params-file", str(bad))
     assert result.returncode != 0
