@@ -3,7 +3,7 @@ block of a parameter file and must know these keys as well as the node does."""
 
 from __future__ import annotations
 
-from .parameters import PARAMETER_SPECS, ParameterSpec
+from .parameters import ParameterSpec
 
 
 def _node(name: str, kind: str, default, unit: str, description: str, low=None, high=None,
@@ -35,12 +35,3 @@ SIM_NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 NODE_PARAMETERS: dict[str, ParameterSpec] = {s.name: s for s in SIM_NODE_PARAMETERS}
 
-
-def float_names(specs) -> list[str]:
-    """The names of the float and float-list parameters among specs."""
-    return [s.name for s in specs if s.kind in ("float", "float[]")]
-
-
-def sim_node_float_names() -> list[str]:
-    """sim_node's parameters declared as floats (model, node and input_speed)."""
-    return float_names(PARAMETER_SPECS) + float_names(SIM_NODE_PARAMETERS) + ["input_speed"]

@@ -12,9 +12,9 @@ before rclpy parses them):
 - a whole number where a float is declared (``xi: 1``) is taken as that float, as
   ``gear-dynamics`` takes it (rcl types it as an integer, which rclpy would refuse).
 
-On a change (:meth:`ParameterGate.before_set`, from the node's pre-set callback): a whole
-number for a float parameter is converted, and an undeclared name is refused by name
-(rclpy's own answer names an empty list), logged and counted with the node's other refusals.
+On a change (the callbacks :meth:`ParameterGate.attach` installs): a whole number for a float
+parameter is converted, and an undeclared name is refused by name (rclpy's own answer names an
+empty list), logged and counted with the node's other refusals.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from typing import Any
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.parameter import Parameter
 
-from ..model.node_parameters import float_names
 from ..model.parameters import (
     ParameterError,
     ParameterSpec,
@@ -119,9 +118,9 @@ class CommandLineParameters:
             for key, block in node_blocks(data, fqn):
                 if not is_shared_block(key):
                     out += [(name, f"{path}: block {key!r}") for name in block]
-        for node, name, _value in self.assignments:
+        for node, name, value in self.assignments:
             if node is None or _node_matches(node, fqn):
-                out.append((name, f"-p {name}:={_value}"))
+                out.append((name, f"-p {name}:={value}"))
         return out
 
 
@@ -137,6 +136,11 @@ def _assignment(text: str) -> tuple[str | None, str, Any]:
     return (node or None), name, parse_yaml(raw, f"-p {target}")
 
 
+def float_names(specs: Iterable[ParameterSpec]) -> list[str]:
+    """The names of the float and float-list parameters among specs."""
+    return [s.name for s in specs if s.kind in ("float", "float[]")]
+
+
 def _is_whole(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
@@ -146,7 +150,7 @@ class ParameterGate:
 
     name, namespace: the node's own (before remaps). specs: the parameters it declares from specs.
     command_line: the process's ``--ros-args`` (None: nothing to check). extra_floats: float
-    parameters it declares itself (sim_node's input_speed). log: where refusals are logged.
+    parameters it declares itself (sim_node's input_speed). Refusals go to the node's log.
 
     The node creates the gate before ``Node.__init__`` (for :meth:`node_kwargs`), declares with
     :meth:`declare`, then hands its own checks and actions to :meth:`attach`. Every refusal, at a
