@@ -62,14 +62,14 @@ class ParameterSpec:
             parts.append("one of " + ", ".join(repr(c) for c in self.choices))
         if self.positive:
             parts.append("> 0")
-        low, high = (self.low, self.high) if not self.kind.startswith("int") else (
-            None if self.low is None else int(self.low), None if self.high is None else int(self.high))
-        if low is not None and high is not None:
-            parts.append(f"in [{low:g}, {high:g}]" if not self.kind.startswith("int") else f"in [{low}, {high}]")
-        elif low is not None:
-            parts.append(f">= {low:g}")
-        elif high is not None:
-            parts.append(f"<= {high:g}")
+        # integer bounds in full (1048576, not 1.04858e+06)
+        bound = (lambda v: str(int(v))) if self.kind.startswith("int") else (lambda v: f"{v:g}")
+        if self.low is not None and self.high is not None:
+            parts.append(f"in [{bound(self.low)}, {bound(self.high)}]")
+        elif self.low is not None:
+            parts.append(f">= {bound(self.low)}")
+        elif self.high is not None:
+            parts.append(f"<= {bound(self.high)}")
         unit = f" {self.unit}" if self.unit and self.unit != "dimensionless" and self.low is not None else ""
         return ", ".join(parts) + unit
 
@@ -516,15 +516,16 @@ def read_parameter_file(path: str | Path, node: str = NODE_BLOCK, known: Collect
     keys for other nodes: those outside ``known`` are left out).
     """
     data = read_yaml_file(path)
+    blocks = node_blocks(data, "/" + node)
     found: dict[str, Any] = {}
-    for key, block in node_blocks(data, "/" + node):
+    for key, block in blocks:
         for name, value in block.items():
             if known is not None and name not in known:
                 if is_shared_block(key):
                     continue
                 raise ParameterError(unknown_parameter_message(name, known, f"{path}: block {key!r}"))
             found[name] = value
-    if not found and not any(True for _ in node_blocks(data, "/" + node)):
+    if not blocks:
         raise ParameterError(f"{path}: no '{node}:' or '/**:' block with 'ros__parameters'; saw blocks {list(data)}")
     return found
 
