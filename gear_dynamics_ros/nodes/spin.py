@@ -216,12 +216,15 @@ def _spin(make_node: Callable[..., Node], make_executor: Callable[[], Executor],
 def _shut_down(node: Node | None, executor: Executor | None, closer: _Closer, watchdog: StopWatchdog) -> None:
     """The node's close() (its recording first: nothing after touches it), the executor, the node, rclpy; each
     step bounded by the watchdog once a signal came."""
+    steps: list[tuple[str, float, Callable[[], Any]]] = [("closing the node (its recording)", CLOSE_LIMIT_S,
+                                                          closer.close)]
+    if executor is not None:
+        steps.append(("releasing the executor's handles", STEP_LIMIT_S, lambda: release_handles(executor)))
+    if node is not None:
+        steps.append(("destroying the node", STEP_LIMIT_S, node.destroy_node))
+    steps.append(("shutting rclpy down", STEP_LIMIT_S, rclpy.try_shutdown))
     stopping = watchdog.armed
-    for what, limit, action in (
-            ("closing the node (its recording)", CLOSE_LIMIT_S, closer.close),
-            ("releasing the executor's handles", STEP_LIMIT_S, lambda: executor and release_handles(executor)),
-            ("destroying the node", STEP_LIMIT_S, lambda: node and node.destroy_node()),
-            ("shutting rclpy down", STEP_LIMIT_S, rclpy.try_shutdown)):
+    for what, limit, action in steps:
         if stopping:
             watchdog.step(what, limit)
         action()
