@@ -108,6 +108,11 @@ except ImportError:  # pragma: no cover
 LIBRARY = f"gear_dynamics_ros McapRecorder (mcap-python {_MCAP_VERSION} records)"
 #: the Metadata record naming a file's copies of latched messages: topic -> sequence number of the copy
 LATCHED_COPIES = "gear_dynamics_ros.latched_copies"
+#: the Metadata record rosbag2's MCAP storage writes and reads back (``ros2 bag info`` shows it)
+ROSBAG2_METADATA = "rosbag2"
+#: rosbag2_storage's BagMetadata version in Jazzy (bag_metadata.hpp); 9 writes QoS policies by name
+ROSBAG2_VERSION = 9
+ROS_DISTRO = "jazzy"
 #: bytes the summary of a file needs beyond its schemas and channels (statistics, indexes, footer), roughly
 _SUMMARY_RESERVE = 4096
 
@@ -312,12 +317,42 @@ class _McapFile:
 
     def closing_metadata(self) -> list[tuple[str, dict[str, str]]]:
         """(name, metadata) of the Metadata records every finished file carries, written by finish() after
-        the last chunk, from what the file holds then: the ``rosbag2`` record (:func:`rosbag2_metadata`).
+        the last chunk, from what the file holds then: the ``rosbag2`` record (:meth:`rosbag2_metadata`).
 
         A recovered file is finished by the same finish(), so it carries them too; recover() does not
         copy a record of one of these names from its input (the names do not depend on the content).
         """
-        return [(ROSBAG2_METADATA, {"serialized_metadata": rosbag2_metadata(self)})]
+        return [(ROSBAG2_METADATA, {"serialized_metadata": self.rosbag2_metadata()})]
+
+    def rosbag2_metadata(self) -> str:
+        """The ``serialized_metadata`` YAML of the file's ``rosbag2`` Metadata record, as rosbag2's MCAP storage
+        writes it in Jazzy (rosbag2_storage_mcap/src/mcap_storage.cpp, ``MCAPStorage::update_metadata``: the
+        BagMetadata encoded by rosbag2_storage/include/rosbag2_storage/yaml.hpp, whose root keys are version,
+        storage_identifier, duration, starting_time, message_count, topics_with_message_count, ...; the same
+        mapping that a bag's metadata.yaml holds under ``rosbag2_bagfile_information``). Message counts are those
+        of the file's Statistics record; offered_qos_profiles is the channel's own (version-9 names) as a list."""
+        import yaml
+
+        topics = []
+        for channel in self.channels.values():
+            schema = self.schemas.get(channel.schema_id)
+            qos = yaml.safe_load(channel.metadata.get("offered_qos_profiles", "[]")) or []
+            topics.append({"topic_metadata": {
+                "name": channel.topic, "type": schema.name if schema else "",
+                "serialization_format": channel.message_encoding, "offered_qos_profiles": qos,
+                "type_description_hash": channel.metadata.get("topic_type_hash", "")},
+                "message_count": self._channel_counts.get(channel.id, 0)})
+        duration = {"nanoseconds": max(0, self._end_time - self._start_time)}
+        start = {"nanoseconds_since_epoch": self._start_time}
+        doc = {
+            "version": ROSBAG2_VERSION, "storage_identifier": "mcap", "duration": duration, "starting_time": start,
+            "message_count": self.message_count, "topics_with_message_count": topics,
+            "compression_format": "", "compression_mode": "", "relative_file_paths": [self.name],
+            "files": [{"path": self.name, "starting_time": dict(start), "duration": dict(duration),  # no YAML aliases
+                       "message_count": self.message_count}],
+            "custom_data": {}, "ros_distro": ROS_DISTRO,
+        }
+        return yaml.safe_dump(doc, sort_keys=False, default_flow_style=False).rstrip("\n")
 
     def _take_pending(self, start: int) -> tuple[list[bytes], list[Any]]:
         """The pending records as bytes to write at offset start, and their index records."""
@@ -512,44 +547,6 @@ class _Topic:
     written: int = field(default=0)
     #: latched topics: the last message (CDR bytes, publish time, sequence number; None: never in a file)
     last: tuple[bytes, int, int | None] | None = None
-
-
-#: the Metadata record rosbag2's MCAP storage writes and reads back (``ros2 bag info`` shows it)
-ROSBAG2_METADATA = "rosbag2"
-#: rosbag2_storage's BagMetadata version in Jazzy (bag_metadata.hpp); 9 writes QoS policies by name
-ROSBAG2_VERSION = 9
-ROS_DISTRO = "jazzy"
-
-
-def rosbag2_metadata(f: _McapFile) -> str:
-    """The ``serialized_metadata`` YAML of the file's ``rosbag2`` Metadata record, as rosbag2's MCAP storage
-    writes it in Jazzy (rosbag2_storage_mcap/src/mcap_storage.cpp, ``MCAPStorage::update_metadata``: the
-    BagMetadata encoded by rosbag2_storage/include/rosbag2_storage/yaml.hpp, whose root keys are version,
-    storage_identifier, duration, starting_time, message_count, topics_with_message_count, ...; the same
-    mapping that a bag's metadata.yaml holds under ``rosbag2_bagfile_information``). Message counts are those
-    of the file's Statistics record; offered_qos_profiles is the channel's own (version-9 names) as a list."""
-    import yaml
-
-    topics = []
-    for channel in f.channels.values():
-        schema = f.schemas.get(channel.schema_id)
-        qos = yaml.safe_load(channel.metadata.get("offered_qos_profiles", "[]")) or []
-        topics.append({"topic_metadata": {
-            "name": channel.topic, "type": schema.name if schema else "",
-            "serialization_format": channel.message_encoding, "offered_qos_profiles": qos,
-            "type_description_hash": channel.metadata.get("topic_type_hash", "")},
-            "message_count": f._channel_counts.get(channel.id, 0)})
-    duration = {"nanoseconds": max(0, f._end_time - f._start_time)}
-    start = {"nanoseconds_since_epoch": f._start_time}
-    doc = {
-        "version": ROSBAG2_VERSION, "storage_identifier": "mcap", "duration": duration, "starting_time": start,
-        "message_count": f.message_count, "topics_with_message_count": topics,
-        "compression_format": "", "compression_mode": "", "relative_file_paths": [f.name],
-        "files": [{"path": f.name, "starting_time": dict(start), "duration": dict(duration),  # no YAML aliases
-                   "message_count": f.message_count}],
-        "custom_data": {}, "ros_distro": ROS_DISTRO,
-    }
-    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=False).rstrip("\n")
 
 
 def is_transient_local(qos: Any) -> bool:
