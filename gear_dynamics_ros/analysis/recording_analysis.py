@@ -146,7 +146,7 @@ def analyse_recording(paths: Sequence[str | os.PathLike[str]], out_dir: str | os
                              "for the channel names and w_d); record that topic too", names)
     desc = descriptions[-1][1]
     columns = desc.get("columns", [])
-    channels = [c for c in columns[1:] if not c.startswith(messages.VELOCITY_PREFIX)]
+    channels = messages.mesh_channels(columns)
     if channel not in channels:
         raise ParameterError(f"--channel {channel!r}: not in the recording; allowed: {', '.join(channels)}")
     col = channels.index(channel)

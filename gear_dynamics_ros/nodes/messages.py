@@ -44,6 +44,11 @@ def sample_columns(channels: Sequence[str]) -> list[str]:
     return ["t"] + list(channels) + [VELOCITY_PREFIX + c for c in channels]
 
 
+def mesh_channels(columns: Sequence[str]) -> list[str]:
+    """The mesh coordinates of a batch's column names (sample_columns' inverse: t and the velocities left out)."""
+    return [c for c in columns[1:] if not c.startswith(VELOCITY_PREFIX)]
+
+
 def poincare_columns(channels: Sequence[str]) -> list[str]:
     """Column names of ``poincare``: t, tau, the channels, the xdot_ channels."""
     return ["t", "tau"] + list(channels) + [VELOCITY_PREFIX + c for c in channels]

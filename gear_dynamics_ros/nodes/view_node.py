@@ -185,7 +185,7 @@ class ViewNode(Node):
             return
         self._problem("description", None)
         self._description = doc
-        self._channels = tuple(c for c in doc.get("columns", [])[1:] if not c.startswith(messages.VELOCITY_PREFIX))
+        self._channels = tuple(messages.mesh_channels(doc.get("columns", [])))
         self._resolve_signals(sources, rate)
         self._resolve_poincare()
         self._reset_scatter("new stream description (operating point or stream changed)")
