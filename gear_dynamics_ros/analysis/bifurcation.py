@@ -276,9 +276,9 @@ def split(values: list[float], parts: int) -> list[list[float]]:
 
 
 def orbit_diagram(params: GearTrainParameters, settings: SweepSettings, values: list[float], workers: int = 1,
-          scheduler: str | None = None, progress: Callable[[int], None] | None = None,
-          initial_state: dict | None = None, segments: bool = False,
-          pool: Workers | None = None) -> tuple[list[SweepPoint], dict | None]:
+                  scheduler: str | None = None, progress: Callable[[int], None] | None = None,
+                  initial_state: dict | None = None, segments: bool = False,
+                  pool: Workers | None = None) -> tuple[list[SweepPoint], dict | None]:
     """The orbit (bifurcation) diagram of one parameter by continuation; returns the points in value order
     and the final state (None for segments).
 
@@ -292,7 +292,7 @@ def orbit_diagram(params: GearTrainParameters, settings: SweepSettings, values: 
     if pool is None:
         with Workers(workers, scheduler) as own:
             return orbit_diagram(params, settings, values, progress=progress, initial_state=initial_state,
-                         segments=segments, pool=own)
+                                 segments=segments, pool=own)
     if not segments:
         return run_continuation(params, settings, values, pool, initial_state, progress)
     futures = [pool.submit(_segment_job, (params, settings, s)) for s in split(values, pool.size)]
