@@ -11,6 +11,9 @@ def _node(name: str, kind: str, default, unit: str, description: str, low=None, 
     return ParameterSpec(name, kind, unit, description, low=low, high=high, default=default, runtime=runtime)
 
 
+#: the data topics sim_node can publish (parameter ``streams``): the model's, then the sensor chain's
+STREAMS = ("mesh_displacement", "poincare", "mesh_physical", "accelerometer", "tachometer/pulses")
+
 #: sim_node's parameters besides the model's
 SIM_NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _node("realtime", "bool", True, "",
@@ -32,6 +35,12 @@ SIM_NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _node("accelerometer_modal_mass", "float", 5.0, "kg", "modal mass of the housing mode", 0.001, 1e6),
     _node("accelerometer_antialias_hz", "float", 20000.0, "Hz", "anti-alias low-pass cut-off", 10.0, 25000.0),
     _node("accelerometer_snr_db", "float", 40.0, "dB", "signal-to-noise ratio of the accelerometer", -20.0, 200.0),
+    _node("accelerometer_seed", "int", 0, "",
+          "seed of the accelerometers' noise (stage n draws from seed + n); a fleet gives each gearbox its own",
+          0, 2**31 - 1),
+    ParameterSpec("streams", "str[]", "", "the data topics published (the description, /diagnostics and /clock "
+                  "always are); the sensor topics also need sensor_outputs", choices=STREAMS, default=list(STREAMS),
+                  allowed_text="a list of topic names, each one of " + ", ".join(repr(s) for s in STREAMS)),
 )
 NODE_PARAMETERS: dict[str, ParameterSpec] = {s.name: s for s in SIM_NODE_PARAMETERS}
 

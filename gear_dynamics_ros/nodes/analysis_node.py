@@ -58,7 +58,7 @@ from ..analysis.rolling import (
 )
 from ..model.parameters import ParameterError, ParameterSpec
 from . import messages
-from .diagnostics import CpuShare, diagnostic_array, make_status
+from .diagnostics import CpuShare, diagnostic_array, make_status, sim_status_name
 from .mcap_recording import (
     DATA_QOS,
     DEFAULT_QOS,
@@ -76,7 +76,6 @@ NODE_NAME = "analysis_node"
 DIAGNOSTICS_PERIOD_S = 1.0
 SPECTRUM_ROWS_LABEL = "bins"
 FREQUENCY_COLUMN = "frequency_hz"
-SIM_STATUS = "sim_node: simulation"
 #: logged once, when the first mesh_displacement batch arrives (`gear-dynamics live` waits for it)
 STREAM_RECEIVED = "mesh_displacement: stream received"
 
@@ -282,7 +281,7 @@ class AnalysisNode(McapRecording, Node):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name != SIM_STATUS:
+            if status.name != sim_status_name(self.get_namespace()):
                 continue
             restarts = next((kv.value for kv in status.values if kv.key == "restarts"), None)
             if self._sim_restarts is not None and restarts is not None and restarts != self._sim_restarts:

@@ -16,6 +16,18 @@ def make_status(node_name: str, what: str, level: bytes, message: str, values: d
                             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
 
+def namespaced_name(namespace: str, node_name: str = "sim_node") -> str:
+    """A node's name in its /diagnostics statuses: 'sim_node', or 'gearbox_01/sim_node' in a namespace (a fleet's
+    gearboxes all report on /diagnostics, so the namespace tells them apart)."""
+    ns = namespace.strip("/")
+    return f"{ns}/{node_name}" if ns else node_name
+
+
+def sim_status_name(namespace: str, what: str = "simulation") -> str:
+    """The name of the status of the sim_node in that namespace: 'sim_node: simulation', ..."""
+    return f"{namespaced_name(namespace)}: {what}"
+
+
 def diagnostic_array(node: Any, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
     """The statuses stamped with the node's clock."""
     array = DiagnosticArray(status=statuses)

@@ -53,7 +53,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from ..model.node_parameters import NODE_PARAMETERS, SIM_NODE_PARAMETERS
+from ..model.node_parameters import NODE_PARAMETERS, SIM_NODE_PARAMETERS, STREAMS
 from ..model.parameters import (
     PARAMETER_SPECS,
     SPECS_BY_NAME,
@@ -68,10 +68,10 @@ from ..model.parameters import (
 from ..sensor.accelerometer import AccelerometerSpec
 from ..sensor.chain import SensorChain
 from ..solver.accuracy import probe_samples
-from ..solver.stepper import MeshStepper
+from ..solver.stepper import MeshStepper, SampleBlock
 from ..solver.warmup import prepare_kernels
 from . import messages
-from .diagnostics import CpuShare, diagnostic_array, make_status
+from .diagnostics import CpuShare, diagnostic_array, make_status, namespaced_name
 from .parameter_gate import CommandLineParameters, ParameterGate, spec_descriptor
 from .realtime import RealtimeSchedule
 from .spin import QUIET_PUBLISHER, run_until_signal
@@ -89,6 +89,16 @@ MAX_BATCH_FACTOR = 4
 DIAGNOSTICS_PERIOD_S = 1.0
 
 
+@dataclasses.dataclass
+class BatchOutputs:
+    """One batch, ready to publish: the block, how many samples are finite, the serialized messages by topic."""
+
+    block: SampleBlock
+    keep: int
+    data: dict[str, bytes] = dataclasses.field(default_factory=dict)
+    t_last: float | None = None  # simulated time of the last kept sample, s
+
+
 def _stamp(seconds: float) -> Time:
     sec = math.floor(seconds)
     return Time(sec=int(sec), nanosec=min(round((seconds - sec) * 1e9), 999_999_999))
@@ -101,6 +111,9 @@ def _model_specs() -> list[ParameterSpec]:
 
 class SimNode(Node):
     """Streams the simulated mesh displacements at the wall clock's pace (or as fast as possible)."""
+
+    #: set by a fleet's gearbox nodes: the fleet drives the batches, /clock and the diagnostics
+    _fleet_member = False
 
     def __init__(self, *, command_line: CommandLineParameters | None = None, **node_kwargs: Any) -> None:
         self._gate = ParameterGate(NODE_NAME, [*_model_specs(), *SIM_NODE_PARAMETERS], command_line,
@@ -129,9 +142,10 @@ class SimNode(Node):
         self.create_subscription(Float64, "damping", self._on_damping, 10)
         self._gate.attach(self, self._check, self._apply, self._after_set,
                           on_refuse=lambda text: self._event("refused", DiagnosticStatus.WARN, "refused " + text))
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / self._node["batch_rate"] if self._realtime else 0.0, self._on_batch, clock=steady)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
+        if not self._fleet_member:
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(1.0 / self._node["batch_rate"] if self._realtime else 0.0, self._on_batch, clock=steady)
+            self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         self._publish_description()
         # a full collection now, not in the first batches (after a first compile it took about a second),
         # and what exists now is left out of later ones
@@ -192,15 +206,21 @@ class SimNode(Node):
         self._data_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._samples_pub = self.create_publisher(Float64MultiArray, "mesh_displacement", self._data_qos, **quiet)
-        self._poincare_pub = self.create_publisher(Float64MultiArray, "poincare", self._data_qos, **quiet)
+        self._streams = frozenset(self._node["streams"])
+        sensor = set(messages.SENSOR_UNITS) if self._node["sensor_outputs"] else set()
+        #: data topic -> publisher, of the streams this node publishes
+        self._pubs = {name: self.create_publisher(Float64MultiArray, name, self._data_qos, **quiet)
+                      for name in STREAMS if name in self._streams and (name in sensor or name not in
+                                                                         messages.SENSOR_UNITS)}
         self._description_pub = self.create_publisher(String, "mesh_displacement/description", latched, **quiet)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10, **quiet)
-        self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10, **quiet)
+        # a fleet's gearboxes report in the fleet node's /diagnostics and on its /clock
+        self._diag_pub = None if self._fleet_member else self.create_publisher(DiagnosticArray, "/diagnostics", 10,
+                                                                                **quiet)
+        self._clock_pub = None if self._realtime or self._fleet_member else self.create_publisher(ClockMsg, "/clock",
+                                                                                                  10, **quiet)
 
     def _make_sensor(self) -> SensorChain | None:
-        """The virtual sensor chain and its publishers (``sensor_outputs``), else None."""
-        self._sensor_pubs: dict = {}  # name -> publisher
+        """The virtual sensor chain (``sensor_outputs``), else None."""
         if not self._node["sensor_outputs"]:
             return None
         n = self._node
@@ -208,24 +228,19 @@ class SimNode(Node):
             angle=n["accelerometer_angle"], path_width=n["accelerometer_path_width"],
             resonance_hz=n["accelerometer_resonance_hz"], resonance_damping=n["accelerometer_damping"],
             modal_mass=n["accelerometer_modal_mass"], antialias_hz=n["accelerometer_antialias_hz"],
-            snr_db=n["accelerometer_snr_db"])
+            snr_db=n["accelerometer_snr_db"], seed=n["accelerometer_seed"])
         try:
-            sensor = SensorChain(self._stepper, spec)
+            return SensorChain(self._stepper, spec)
         except ValueError as err:
             raise ParameterError(str(err)) from None
-        self._sensor_pubs = {name: self.create_publisher(Float64MultiArray, name, self._data_qos,
-                                                         event_callbacks=QUIET_PUBLISHER)
-                             for name in messages.SENSOR_UNITS}
-        return sensor
 
     # ------------------------------------------------------------------ batches
 
     def _on_batch(self) -> None:
         start = time.perf_counter()
         st = self._stepper
-        index = int(st.sample_index[0])
         if self._realtime:
-            n, dropped = self._schedule.next_batch(time.monotonic(), index)
+            n, dropped = self._schedule.next_batch(time.monotonic(), int(st.sample_index[0]))
             if dropped:
                 self._report_skip(dropped)
             if n <= 0:
@@ -233,23 +248,39 @@ class SimNode(Node):
         else:
             n = self._nominal
         self._apply_ramp(n)
-        block = st.advance(n)
+        self.publish_batch(self.batch_outputs(st.advance(n)))
+        self._busy_s += time.perf_counter() - start
+
+    def batch_outputs(self, block: SampleBlock) -> BatchOutputs:
+        """What a batch publishes, serialized: the samples up to the first non-finite one, the Poincare events
+        within them, the sensor tables. Touches no ROS entity (a fleet runs it in worker threads)."""
+        st = self._stepper
         ok_x = np.isfinite(block.x).all(axis=1) & np.isfinite(block.xdot).all(axis=1)
         keep = len(block) if ok_x.all() else int(np.argmin(ok_x))
-        if keep:
-            t = st.seconds(block.tau[:keep])
-            self._samples_pub.publish(messages.serialize_samples(t, block.x[:keep], block.xdot[:keep]))
-            ev = np.isfinite(block.poincare_x).all(axis=1) & (block.poincare_tau <= block.tau[keep - 1])
-            if ev.any():
-                self._poincare_pub.publish(messages.serialize_poincare(
-                    st.seconds(block.poincare_tau[ev]), block.poincare_tau[ev],
-                    block.poincare_x[ev], block.poincare_xdot[ev],
-                ))
-            if self._sensor is not None:
-                self._publish_sensor(block, keep)
-            if self._clock_pub is not None:
-                self._clock_pub.publish(ClockMsg(clock=_stamp(float(t[-1]))))
+        out = BatchOutputs(block, keep)
+        if not keep:
+            return out
+        t = st.seconds(block.tau[:keep])
+        out.t_last = float(t[-1])
+        if "mesh_displacement" in self._streams:
+            out.data["mesh_displacement"] = messages.serialize_samples(t, block.x[:keep], block.xdot[:keep])
+        ev = np.isfinite(block.poincare_x).all(axis=1) & (block.poincare_tau <= block.tau[keep - 1])
+        if "poincare" in self._streams and ev.any():
+            out.data["poincare"] = messages.serialize_poincare(
+                st.seconds(block.poincare_tau[ev]), block.poincare_tau[ev], block.poincare_x[ev],
+                block.poincare_xdot[ev])
+        if self._sensor is not None:
+            self._sensor_outputs(block if keep == len(block) else block.head(keep), out.data)
+        return out
+
+    def publish_batch(self, out: BatchOutputs) -> None:
+        """Publish a batch's outputs; a divergence restarts the stepper from the initial state."""
+        for name, data in out.data.items():
+            self._pubs[name].publish(data)
+        if self._clock_pub is not None and out.t_last is not None:
+            self._clock_pub.publish(ClockMsg(clock=_stamp(out.t_last)))
         self._batches += 1
+        block, keep, st = out.block, out.keep, self._stepper
         if block.diverged or keep < len(block):
             tau = float(block.tau[-1]) if len(block) else float(st.tau[0])
             self._last_divergence = (
@@ -261,7 +292,6 @@ class SimNode(Node):
             self._event("divergence", DiagnosticStatus.ERROR, "diverged at " + self._last_divergence)
             st.restart()
             self._restarts += 1
-        self._busy_s += time.perf_counter() - start
 
     def _report_skip(self, dropped: int) -> None:
         sch = self._schedule
@@ -274,18 +304,16 @@ class SimNode(Node):
             self.get_logger().warn(text)
             self._last_warn = now
 
-    def _publish_sensor(self, block, keep: int) -> None:
-        """The physical outputs of the batch's first ``keep`` samples (same sample times as the stream)."""
-        if keep < len(block):
-            block = block.head(keep)
+    def _sensor_outputs(self, block: SampleBlock, data: dict[str, bytes]) -> None:
+        """The physical outputs of the block (same sample times as the stream), serialized into data."""
         out = self._sensor.process(block)
-        pubs = self._sensor_pubs
-        pubs["mesh_physical"].publish(messages.serialize_table(out.physical_rows))  # t, forces, displacements
+        if "mesh_physical" in self._streams:  # t, forces, displacements
+            data["mesh_physical"] = messages.serialize_table(out.physical_rows)
         # the tachometer angle travels with the accelerometers, as a DAQ records a tacho channel
-        pubs["accelerometer"].publish(messages.serialize_table(out.accelerometer_rows))
-        if len(out.pulses):
-            pubs["tachometer/pulses"].publish(messages.serialize_table(np.column_stack((out.pulses,
-                                                                                        out.pulse_revolutions))))
+        if "accelerometer" in self._streams:
+            data["accelerometer"] = messages.serialize_table(out.accelerometer_rows)
+        if "tachometer/pulses" in self._streams and len(out.pulses):
+            data["tachometer/pulses"] = messages.serialize_table(np.column_stack((out.pulses, out.pulse_revolutions)))
 
     def _apply_ramp(self, n: int) -> None:
         """Move the speed towards the target, by at most speed_ramp_limit * (n / sample_rate)."""
@@ -439,12 +467,18 @@ class SimNode(Node):
         self._description_pub.publish(messages.pack_description(doc))
 
     def _publish_diagnostics(self) -> None:
+        self._diag_pub.publish(diagnostic_array(self, self.statuses()))
+
+    def statuses(self) -> list[DiagnosticStatus]:
+        """The node's /diagnostics statuses since the last report (simulation, and condition where known)."""
         events, self._events = self._events, {}
-        statuses = [self._simulation_status(events)]
         condition = self._condition_status()
-        if condition is not None:
-            statuses.append(condition)
-        self._diag_pub.publish(diagnostic_array(self, statuses))
+        return [self._simulation_status(events)] + ([condition] if condition is not None else [])
+
+    @property
+    def status_name(self) -> str:
+        """The node's name in its /diagnostics statuses: 'sim_node', or 'gearbox_01/sim_node' in a namespace."""
+        return namespaced_name(self.get_namespace(), self.get_name())
 
     def _simulation_status(self, events: dict[str, tuple[bytes, str, int]]) -> DiagnosticStatus:
         """The 'sim_node: simulation' status since the last report: its rates, counters and operating point."""
@@ -483,7 +517,7 @@ class SimNode(Node):
             "schedule_origin_monotonic_s": repr(sch.origin_s) if sch.origin_s is not None else "n/a",
             "schedule_origin_sample": sch.origin_sample,
         }
-        return make_status(self.get_name(), "simulation", level, message, values)
+        return make_status(self.status_name, "simulation", level, message, values)
 
     def _condition_status(self) -> DiagnosticStatus | None:
         """The stage-1 accelerometer's condition indicators over the last second, with the fault in force."""
@@ -495,14 +529,14 @@ class SimNode(Node):
                       wear_level=repr(self._stepper.wear_level))
         message = (f"stage-1 accelerometer over the last second: rms {indicators['rms']:.4g} m/s^2, "
                    f"kurtosis {indicators['kurtosis']:.3g}")
-        return make_status(self.get_name(), "condition", DiagnosticStatus.OK, message, values)
+        return make_status(self.status_name, "condition", DiagnosticStatus.OK, message, values)
 
     def close(self) -> None:
         """Before the node goes (after SIGINT or SIGTERM): give the reliable subscribers up to CLOSE_ACK_S to
         acknowledge the data published, since DDS drops a writer's unacknowledged samples with the writer; a
         subscriber a few batches behind (a recorder on a loaded machine) otherwise lost the last ones."""
         deadline = time.monotonic() + CLOSE_ACK_S
-        for pub in (self._samples_pub, self._poincare_pub, *self._sensor_pubs.values()):
+        for pub in self._pubs.values():
             left = deadline - time.monotonic()
             if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
                 break

@@ -52,7 +52,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from ..model.parameters import ParameterError, ParameterSpec
 from . import messages
 from . import view_channels as vc
-from .diagnostics import CpuShare, diagnostic_array, make_status
+from .diagnostics import CpuShare, diagnostic_array, make_status, sim_status_name
 from .mcap_recording import DEFAULT_QOS, LATCHED_QOS
 from .parameter_gate import CommandLineParameters, ParameterGate
 from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
@@ -62,7 +62,6 @@ DIAGNOSTICS_PERIOD_S = 1.0
 MAX_SIGNALS = 8
 #: logged once, when the first batch of a shown signal is in (`gear-dynamics live --view` waits for it)
 STREAMING = "view streaming at "
-SIM_SIMULATION, SIM_CONDITION = "sim_node: simulation", "sim_node: condition"
 #: the view's data subscriptions: a lost batch only shortens a waveform; the writer never resends for the view
 VIEW_DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
@@ -300,9 +299,11 @@ class ViewNode(Node):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         statuses = {s.name: {kv.key: kv.value for kv in s.values} for s in msg.status}
-        if SIM_SIMULATION not in statuses:
+        simulation = sim_status_name(self.get_namespace())
+        if simulation not in statuses:
             return
-        self._simulation, self._condition = statuses[SIM_SIMULATION], statuses.get(SIM_CONDITION)
+        self._simulation = statuses[simulation]
+        self._condition = statuses.get(sim_status_name(self.get_namespace(), "condition"))
         if self._view.wanted(vc.INDICATORS):
             self._view.send(vc.INDICATORS, vc.indicators_message(self._simulation, self._condition), 1)
         self._send_operating_point()

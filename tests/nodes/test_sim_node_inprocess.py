@@ -115,7 +115,7 @@ def node(tmp_path, monkeypatch):
 
     n.published = {"samples": [], "diagnostics": []}
     # the node publishes the batches serialized (messages.serialize_samples)
-    n._samples_pub.publish = lambda data: n.published["samples"].append(deserialize_message(data, Float64MultiArray))
+    n._pubs["mesh_displacement"].publish = lambda data: n.published["samples"].append(deserialize_message(data, Float64MultiArray))
     n._diag_pub.publish = n.published["diagnostics"].append
     n._realtime = False  # one nominal batch per call, independent of the wall clock
     yield n
@@ -124,8 +124,8 @@ def node(tmp_path, monkeypatch):
 
 
 def test_data_publishers_go_without_event_handlers_and_inputs_keep_theirs(node):
-    quiet = [node._samples_pub, node._poincare_pub, node._description_pub, node._diag_pub,
-             *node._sensor_pubs.values()]
+    quiet = [node._description_pub, node._diag_pub, *node._pubs.values()]
+    assert set(node._pubs) == {"mesh_displacement", "poincare", "mesh_physical", "accelerometer", "tachometer/pulses"}
     assert all(not pub.event_handlers for pub in quiet)
     inputs = [s for s in node.subscriptions if s.topic_name in ("/speed", "/damping")]
     assert len(inputs) == 2 and all(s.event_handlers for s in inputs)
