@@ -55,6 +55,7 @@ setup(
             "recorder_node = gear_dynamics_ros.nodes.recorder_node:main",
             "view_node = gear_dynamics_ros.nodes.view_node:main",
             "condition_node = gear_dynamics_ros.nodes.condition_node:main",
+            "fleet_node = gear_dynamics_ros.nodes.fleet_node:main",
         ],
     },
 )
