@@ -43,6 +43,8 @@ from .model.parameters import (
     ParameterError,
     ParameterSpec,
     check_spec_value,
+    node_blocks,
+    parse_yaml,
     read_yaml_file,
     unknown_parameter_message,
 )
@@ -168,17 +170,20 @@ def copies(count: int, base: Mapping[str, Any], seed: int = 0) -> Fleet:
 def read_fleet_file(path: str | Path, default_base: Mapping[str, Any]) -> Fleet:
     """A fleet file (see the module); ParameterError in one line naming the file and the key."""
     path = Path(path)
-    data = read_yaml_file(path)
     where = str(path)
-    if set(data) != {"fleet"} or not isinstance(data["fleet"], Mapping):
-        raise ParameterError(f"{where}: expected one top-level key 'fleet' holding a mapping; saw {list(data)}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ParameterError(f"fleet file {where!r}: cannot read: {getattr(err, 'strerror', None) or err}") from None
+    data = parse_yaml(text, f"fleet file {where!r}")
+    if not isinstance(data, Mapping) or set(data) != {"fleet"} or not isinstance(data["fleet"], Mapping):
+        seen = list(data) if isinstance(data, Mapping) else type(data).__name__
+        raise ParameterError(f"{where}: expected one top-level key 'fleet' holding a mapping; saw {seen}")
     doc = dict(data["fleet"])
     _no_unknown(doc, ("base", "set", "seed", "gearboxes", "generate"), f"{where}: fleet")
     base = dict(default_base)
     if "base" in doc:
         base_path = (path.parent / str(doc["base"])).resolve()
-        from .model.parameters import node_blocks
-
         blocks = node_blocks(read_yaml_file(base_path), "/sim_node")
         if not blocks:
             raise ParameterError(f"{where}: base {str(doc['base'])!r}: no 'sim_node:' block in {base_path}")
@@ -325,7 +330,7 @@ def _generated(gen: Any, where: str) -> list[tuple[dict[str, Any], str]]:
             for k in range(count)]
 
 
-def ground_truth(name: str, params: Any, input_speed: float, t_s: float,
+def ground_truth(name: str, params: Any, input_speed: float, time_s: float, fleet_time_s: float,
                  degradation: Degradation | None, speed_profile: SpeedProfile | None) -> dict[str, Any]:
     """The labels of one gearbox from its parameters in force (a GearTrainParameters or mapping), for a pipeline
     to be scored against: healthy, the fault and wear, the operating point, the laws."""
@@ -335,7 +340,7 @@ def ground_truth(name: str, params: Any, input_speed: float, t_s: float,
     fault = truth["fault_gear"] != "none" and truth["fault_severity"] > 0.0
     truth["fault_severity"] = float(truth["fault_severity"])
     truth.update(gearbox=name, healthy=not fault and float(truth["wear_level"]) == 0.0, faulty=bool(fault),
-                 input_speed_rad_s=float(input_speed), simulated_time_s=float(t_s),
+                 input_speed_rad_s=float(input_speed), time_s=float(time_s), fleet_time_s=float(fleet_time_s),
                  degradation=degradation.as_dict() if degradation is not None else None,
                  speed_profile=([list(p) for p in zip(speed_profile.times, speed_profile.speeds, strict=True)]
                                 if speed_profile is not None else None))

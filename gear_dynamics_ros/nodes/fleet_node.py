@@ -71,6 +71,7 @@ class GearboxNode(SimNode):
         self.spec = spec
         self._law_update = False
         self.busy_s = 0.0  # seconds in this gearbox's advance and outputs (its worker thread's share)
+        self.fleet_time_s = 0.0  # simulated time since the fleet's stream started: the laws' time
         try:
             super().__init__(namespace=spec.name, use_global_arguments=False, parameter_overrides=overrides,
                              **node_kwargs)
@@ -78,7 +79,7 @@ class GearboxNode(SimNode):
             raise ParameterError(f"{spec.name}: {err}") from None
         self._schedule = schedule
         self._truth_pub = self.create_publisher(String, "ground_truth", LATCHED, event_callbacks=QUIET_PUBLISHER)
-        self.publish_truth(0.0)
+        self.publish_truth()
 
     def step(self, n: int) -> BatchOutputs:
         """Integrate n samples and serialize them (a worker thread: no ROS entity is touched)."""
@@ -120,7 +121,7 @@ class GearboxNode(SimNode):
             self._publish_description()
             changes.append(None)
         if changes:
-            self.publish_truth(t_s)
+            self.publish_truth()
 
     def _apply(self, params: list[Parameter]) -> None:
         if self.spec.speed_profile is not None and not self._law_update and \
@@ -135,12 +136,15 @@ class GearboxNode(SimNode):
     def _after_set(self, params: list[Parameter]) -> None:
         super()._after_set(params)
         if not self._law_update:
-            self.publish_truth(self._stepper.seconds(float(self._stepper.tau[0])))
+            self.publish_truth()
 
-    def publish_truth(self, t_s: float) -> None:
-        truth = ground_truth(self.spec.name, self._params, self._stepper.input_speed, t_s, self.spec.degradation,
-                             self.spec.speed_profile)
-        truth["fault_severity"] = float(self._stepper.fault_severity)
+    def publish_truth(self) -> None:
+        """The labels in force from the next sample on: time_s is that sample's t (the stream's clock),
+        fleet_time_s the laws' clock."""
+        st = self._stepper
+        truth = ground_truth(self.spec.name, self._params, st.input_speed, float(st.seconds(float(st.tau[0]))),
+                             self.fleet_time_s, self.spec.degradation, self.spec.speed_profile)
+        truth["fault_severity"] = float(st.fault_severity)
         self._truth_pub.publish(String(data=json.dumps(truth, sort_keys=True)))
 
     def wait_acked(self, deadline: float) -> bool:
@@ -250,6 +254,8 @@ class FleetNode(Node):
         for g, out in zip(self.gearboxes, outputs, strict=True):
             g.publish_batch(out)
         self._index += n
+        for g in self.gearboxes:
+            g.fleet_time_s = self._index / self._rate
         if self._clock_pub is not None:
             self._clock_pub.publish(ClockMsg(clock=_stamp(self._index / self._rate)))
         t_end = self._index / self._rate
