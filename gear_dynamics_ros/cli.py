@@ -372,7 +372,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     first = Path(args.files[0])
     out = args.out or str(first.with_name(first.stem + "_analysis"))
     try:
-        summary = analyse_recording(args.files, out, args.channel, args.namespace, args.settle, args.points)
+        summary = analyse_recording(args.files, out, args.channel, args.namespace, args.settle, args.points,
+                                    require_samples=args.gear is None)
         if args.gear is not None:
             from .analysis.recording_condition import recording_condition
 
@@ -597,7 +598,8 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("files", nargs="+", metavar="FILE.mcap", help="recording(s), in order (a split recording)")
     ana.add_argument("--channel", default="x_r1p1", help="channel analysed")
     ana.add_argument("--out", help="directory for the PNGs and analysis.json (default: FILE_analysis)")
-    ana.add_argument("--namespace", default="/", help="namespace of sim_node's topics in the recording")
+    ana.add_argument("--namespace", default="/", help="namespace of sim_node's topics in the recording (one "
+                                                      "gearbox of a fleet recording: gearbox_02)")
     ana.add_argument("--settle", type=float, default=0.05, metavar="SECONDS",
                      help="simulated time dropped at the start of each segment")
     ana.add_argument("--points", type=int, default=500, help="last Poincare points of a segment used to classify")

@@ -92,11 +92,12 @@ def _latest(descriptions: list[tuple[int, dict]], before_ns: int | None) -> dict
 
 def analyse_recording(paths: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[str],
                       channel: str = "x_r1p1", namespace: str = "/", settle_s: float = 0.05,
-                      points: int = 500) -> dict[str, Any]:
+                      points: int = 500, require_samples: bool = True) -> dict[str, Any]:
     """Segment, classify and plot recorded runs (files in order); writes PNGs and analysis.json into out_dir.
 
     Returns the summary (also written as JSON). RecordingError for a file that cannot be
-    used, ParameterError for a bad argument.
+    used, ParameterError for a bad argument. require_samples False: a recording without
+    mesh_displacement (a fleet's default streams) gives a summary without segments.
     """
     from rclpy.serialization import deserialize_message
 
@@ -120,12 +121,15 @@ def analyse_recording(paths: Sequence[str | os.PathLike[str]], out_dir: str | os
     inputs: list[tuple[int, str, float]] = []
     first_ns: int | None = None
     reports: list[ReadReport] = []
+    described: set[str] = set()  # the namespaces with a stream description (a fleet's gearboxes)
     for rec in recordings:
         report = ReadReport(str(rec.path))
         reports.append(report)
         classes: dict[int, type] = {}
         for info, raw in rec.iter_raw(None, report):
             first_ns = raw.log_time if first_ns is None else min(first_ns, raw.log_time)
+            if info.topic.endswith("/mesh_displacement/description"):
+                described.add(info.topic[: -len("/mesh_displacement/description")] or "/")
             if info.topic != description_topic and info.topic not in input_topics:
                 continue
             cls = classes.get(info.id) or classes.setdefault(info.id, message_type(info, rec.path))
@@ -142,6 +146,9 @@ def analyse_recording(paths: Sequence[str | os.PathLike[str]], out_dir: str | os
     if first_ns is None:
         raise RecordingError("no readable messages", names)
     if not descriptions:
+        if described:
+            raise RecordingError(f"no {description_topic} message; the recording holds the namespaces "
+                                 f"{', '.join(sorted(described))}: choose one with --namespace", names)
         raise RecordingError(f"no {description_topic} message (sim_node's latched stream description, needed "
                              "for the channel names and w_d); record that topic too", names)
     desc = descriptions[-1][1]
@@ -181,7 +188,7 @@ def analyse_recording(paths: Sequence[str | os.PathLike[str]], out_dir: str | os
             except (ValueError, IndexError) as err:
                 raise RecordingError(f"{msg.topic} message at log time {msg.log_time_ns} ns does not have the "
                                      f"sim_node layout: {err}", rec.path) from None
-    if batches == 0:
+    if batches == 0 and require_samples:
         raise RecordingError(f"no {samples_topic} messages to analyse", names)
 
     out = Path(out_dir)
@@ -190,7 +197,7 @@ def analyse_recording(paths: Sequence[str | os.PathLike[str]], out_dir: str | os
     except OSError as err:
         raise ParameterError(f"--out {str(out)!r}: cannot create the directory: {err.strerror or err}") from None
     results = []
-    for seg in segments:
+    for seg in segments if batches else []:  # no samples (a fleet's default streams): no motion to classify
         t, x, xdot, pt, px, pxdot = seg.arrays()
         # the description in force in the middle of the segment's samples, not the last one before its end:
         # sim_node republishes its description on an input, and a recorder can log that description a little

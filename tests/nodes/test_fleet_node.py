@@ -234,3 +234,66 @@ def test_a_bad_fleet_file_is_refused_in_one_line(ros_env, tmp_path, content, wor
     assert done.returncode == 1
     fatal = [line for line in done.stderr.splitlines() if "[FATAL]" in line]
     assert len(fatal) == 1 and words in fatal[0] and str(fleet_file) in fatal[0], done.stderr
+
+
+def test_recorder_records_a_fleet_and_analyze_reads_one_gearbox(ros_env, tmp_path, started):
+    """recorder_node with namespaces gearbox_* records every gearbox of a running fleet into split files; each
+    gearbox's accelerometer reads back without a gap across the files, its ground truth is in every file from
+    the one where it came on; analyze --namespace gearbox_02 --gear planet finds planet 2 of the faulty
+    gearbox, whose FM4 there is well above the healthy neighbour's."""
+    from gear_dynamics_ros.nodes import messages
+    from gear_dynamics_ros.recording.reader import McapRecording
+    from tests.support import AnalysisProcess
+
+    fleet_file = tmp_path / "fleet.yaml"
+    fleet_file.write_text(textwrap.dedent("""\
+        fleet:
+          set: {xi: 0.12}
+          gearboxes:
+            - {}
+            - {fault_gear: planet, fault_planet: 2, fault_severity: 0.8}
+            - {}
+        """))
+    rec_dir = tmp_path / "rec"
+    recorder = AnalysisProcess(ros_env["env"], ros_env["logs"], [
+        "-p", f"record_dir:={rec_dir}", "-p", "namespaces:=[gearbox_*]", "-p", "record_split_duration_s:=2.0"],
+        "recorder_node")
+    started.append(recorder)
+    probe = TopicProbe(ros_env["domain"], tables=["/gearbox_03/accelerometer"])
+    started.append(probe)
+    fleet = FleetProcess(ros_env["env"], ros_env["logs"], ["-p", f"fleet_file:={fleet_file}"])
+    started.append(fleet)
+    probe.spin_until(lambda: len(probe.rows["/gearbox_03/accelerometer"]) >= 450, 60, "4.5 s of the fleet", fleet)
+    assert fleet.stop() == 0
+    assert recorder.stop() == 0, recorder.stderr()[-2000:]
+    files = sorted(str(f) for f in rec_dir.glob("*.mcap"))
+    assert len(files) >= 2, files
+    for k in (1, 2, 3):
+        rows = np.concatenate([messages.decode_rows(m.message) for f in files for m in
+                               McapRecording(f).messages([f"/gearbox_0{k}/accelerometer"])])
+        steps = np.diff(rows[:, 0]) * 51200.0
+        assert len(rows) > 3 * 51200 and np.allclose(steps, 1.0, atol=1e-6), (k, len(rows), steps.max())
+    # every gearbox's labels: from the file where they first came (discovery decides which) in every later one
+    for k in (1, 2, 3):
+        held = [bool(list(McapRecording(f).messages([f"/gearbox_0{k}/ground_truth"]))) for f in files]
+        assert any(held) and all(held[held.index(True):]), (k, held)
+    labels = [json.loads(m.message.data) for m in McapRecording(files[-1]).messages(["/gearbox_02/ground_truth"])]
+    assert labels and labels[0]["faulty"] and labels[0]["fault_planet"] == 2
+
+    def analyze(namespace: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "gear_dynamics_ros.cli", "analyze", *files, "--out",
+                               str(tmp_path / namespace), "--namespace", namespace, "--gear", "planet"], check=False,
+                              cwd=ROOT, env=ros_env["env"], capture_output=True, text=True, timeout=300)
+
+    faulty, healthy = analyze("gearbox_02"), analyze("gearbox_01")
+    assert faulty.returncode == 0 and healthy.returncode == 0, faulty.stderr + healthy.stderr
+    fm4 = json.loads(faulty.stdout)["condition"]["fm4"]
+    neighbour = json.loads(healthy.stdout)["condition"]["fm4"]
+    assert max(range(3), key=fm4.__getitem__) == 1 and fm4[1] > 1.5 * max(fm4[0], fm4[2]), fm4
+    assert fm4[1] > 1.5 * neighbour[1], (fm4, neighbour)
+    # without a namespace: one line naming the gearboxes
+    done = subprocess.run([sys.executable, "-m", "gear_dynamics_ros.cli", "analyze", *files, "--out",
+                           str(tmp_path / "none")], check=False, cwd=ROOT, env=ros_env["env"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 2 and "/gearbox_01, /gearbox_02, /gearbox_03: choose one with --namespace" in \
+        done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr

@@ -44,7 +44,7 @@ def test_recorder_counts_gaps_and_restarts_and_records_every_topic(make_recorder
     names = {s.topic_name for s in node._subs}
     assert {"/mesh_displacement", "/poincare", "/mesh_physical", "/accelerometer", "/tachometer/pulses", "/speed",
             "/damping", "/spectrum", "/motion", "/condition", "/diagnostics", "/clock",
-            "/mesh_displacement/description"} == names == {node.resolve_topic_name(t[0]) for t in recorded_topics()}
+            "/mesh_displacement/description", "/ground_truth"} == names == {node.resolve_topic_name(t[0]) for t in recorded_topics()}
     desc, batches = stream_messages(6)
     _, restart = stream_messages(1)
     _feed(node, "/mesh_displacement/description", desc)
