@@ -361,6 +361,13 @@ def cmd_warmup(args: argparse.Namespace) -> int:
 def cmd_live(args: argparse.Namespace) -> int:
     from .nodes.live import run_live
 
+    if args.fleet is not None:
+        from .nodes.live_fleet import run_live_fleet
+
+        if args.set or args.view:
+            raise ParameterError("--fleet: --set and --view are for a single sim_node; put per-gearbox overrides "
+                                 "in the fleet file")
+        return run_live_fleet(args.fleet, args.config, args.seconds, args.record_dir, args.json)
     return run_live(args.config, args.seconds, args.record_dir, args.set, args.json,
                     view_port=args.view_port if args.view else None)
 
@@ -578,6 +585,8 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--record-dir", default="recordings", help="where the MCAP files go")
     live.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a sim_node parameter")
     live.add_argument("--json", action="store_true", help="print the summary as JSON")
+    live.add_argument("--fleet", metavar="FILE", help="run fleet_node with this fleet file (and recorder_node on "
+                      "every gearbox) instead; a summary per gearbox")
     live.add_argument("--view", action="store_true",
                       help="also view_node: a live view for Foxglove (prints 'view: ws://127.0.0.1:PORT' once data "
                            "flows; docs/live-view.md)")

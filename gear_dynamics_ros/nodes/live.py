@@ -210,7 +210,7 @@ def _wait_then_run(procs: dict[str, subprocess.Popen], record: Path, before: set
 
 def _stop(procs: dict[str, subprocess.Popen]) -> None:
     """SIGINT to each node, the source first, the recorder last (a node that does not exit in 30 s is killed)."""
-    for name in ("sim_node", "analysis_node", "view_node", "recorder_node"):
+    for name in ("sim_node", "fleet_node", "analysis_node", "view_node", "recorder_node"):
         p = procs.get(name)
         if p is not None and p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -220,17 +220,13 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
                 p.kill()
 
 
-def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str], as_json: bool = False,
-             view_port: int | None = None) -> int:
-    """The run; view_port: also view_node, serving on 127.0.0.1:view_port (0: any free port), None: no view."""
+def _prepare(params_file: str | None, seconds: float, record_dir: str) -> tuple[Path, Path, dict[str, str]]:
+    """The parameter file, the recording directory (made, checked writable) and the nodes' environment."""
     if not seconds > 0:
         raise ParameterError(f"--seconds = {seconds!r}: allowed: > 0")
-    if view_port is not None and not 0 <= view_port <= 65535:
-        raise ParameterError(f"--view-port = {view_port!r}: allowed: 0 to 65535 (0: any free port)")
     params = Path(params_file) if params_file else default_preset_path("paper")
     if not params.is_file():
         raise ParameterError(f"--config {str(params)!r}: no such file")
-    extra = sim_node_overrides(params, sets)
     record = Path(record_dir).resolve()
     if record.exists() and not record.is_dir():
         raise ParameterError(f"--record-dir {str(record)!r}: is a file, not a directory")
@@ -250,6 +246,16 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
     profile = discovery_profile()
     if profile.is_file() and not any(env.get(v) for v in PROFILE_VARIABLES):
         env.update(dict.fromkeys(PROFILE_VARIABLES, str(profile)))
+    return params, record, env
+
+
+def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str], as_json: bool = False,
+             view_port: int | None = None) -> int:
+    """The run; view_port: also view_node, serving on 127.0.0.1:view_port (0: any free port), None: no view."""
+    if view_port is not None and not 0 <= view_port <= 65535:
+        raise ParameterError(f"--view-port = {view_port!r}: allowed: 0 to 65535 (0: any free port)")
+    params, record, env = _prepare(params_file, seconds, record_dir)
+    extra = sim_node_overrides(params, sets)
     before = set(record.glob("*.mcap"))
     logs = record / "ros_log"
     logs.mkdir(exist_ok=True)

@@ -297,3 +297,27 @@ def test_recorder_records_a_fleet_and_analyze_reads_one_gearbox(ros_env, tmp_pat
                           text=True, timeout=300)
     assert done.returncode == 2 and "/gearbox_01, /gearbox_02, /gearbox_03: choose one with --namespace" in \
         done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_live_fleet_runs_and_summarises_each_gearbox(ros_env, tmp_path):
+    """gear-dynamics live --fleet: a bounded run of a generated fleet, summarised per gearbox from the recording:
+    the labels as the file gives them, the same samples for every gearbox, no gaps."""
+    fleet_file = tmp_path / "fleet.yaml"
+    fleet_file.write_text("fleet:\n  generate:\n    - {healthy: 2}\n"
+                          "    - {faulty: 1, fault_gear: ring, severities: [0.5]}\n")
+    done = subprocess.run([sys.executable, "-m", "gear_dynamics_ros.cli", "live", "--fleet", str(fleet_file),
+                           "--seconds", "2", "--record-dir", str(tmp_path / "rec"), "--json"], check=False, cwd=ROOT,
+                          env=ros_env["env"], capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    summary = json.loads(done.stdout[done.stdout.index("{"):])
+    boxes = summary["gearboxes"]
+    assert list(boxes) == ["gearbox_01", "gearbox_02", "gearbox_03"]
+    assert [b["labels"]["healthy"] for b in boxes.values()] == [True, True, False]
+    assert boxes["gearbox_03"]["labels"]["fault_gear"] == "ring" and boxes["gearbox_03"]["labels"]["fault_severity"] == 0.5
+    assert all(b["samples"] > 51200 and b["sample_gaps"] == 0 for b in boxes.values()), boxes
+    assert summary["fleet"]["gearboxes"] == "3" and summary["exit_codes"] == {"recorder_node": 0, "fleet_node": 0}
+    refused = subprocess.run([sys.executable, "-m", "gear_dynamics_ros.cli", "live", "--fleet", str(fleet_file),
+                              "--set", "xi=0.2"], check=False, cwd=ROOT, env=ros_env["env"], capture_output=True,
+                             text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert refused.returncode != 0 and "put per-gearbox overrides in the fleet file" in refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1, refused.stderr
