@@ -78,8 +78,15 @@ def analysis_node_table() -> list[str]:
 
 def recorder_node_table() -> list[str]:
     from gear_dynamics_ros.nodes.mcap_recording import RECORD_SPECS
+    from gear_dynamics_ros.nodes.recorder_node import NAMESPACES_SPEC
 
-    return _node_rows(RECORD_SPECS)
+    return _node_rows([*RECORD_SPECS, NAMESPACES_SPEC])
+
+
+def fleet_node_table() -> list[str]:
+    from gear_dynamics_ros.fleet import FLEET_NODE_PARAMETERS
+
+    return _node_rows(FLEET_NODE_PARAMETERS)
 
 
 def condition_node_table() -> list[str]:
@@ -94,6 +101,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "analysis_node": analysis_node_table,
     "recorder_node": recorder_node_table,
     "condition_node": condition_node_table,
+    "fleet_node": fleet_node_table,
 }
 
 

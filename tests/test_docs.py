@@ -34,7 +34,7 @@ PREFIXES = (".venv/bin/", "bash ", "gear-dynamics", "ros2 ")
 REPO_DIRS = ("config/", "docs/", "bench/", "tests/", "scripts/", "launch/", "gear_dynamics_ros/")
 #: flags whose value is a file or folder the command writes (need not exist)
 OUTPUT_FLAGS = {"--out", "--plot", "--figure", "--record-dir", "-o"}
-NODES = ("sim_node", "analysis_node", "recorder_node", "condition_node")
+NODES = ("sim_node", "analysis_node", "recorder_node", "condition_node", "fleet_node")
 
 
 @dataclass(frozen=True)
@@ -123,9 +123,14 @@ def _declared(node: str) -> dict:
         from gear_dynamics_ros.nodes.condition_node import CONDITION_SPECS
 
         return {s.name: s for s in CONDITION_SPECS}
-    from gear_dynamics_ros.nodes.mcap_recording import RECORD_SPECS
+    if node == "fleet_node":
+        from gear_dynamics_ros.fleet import FLEET_NODE_PARAMETERS
 
-    return {s.name: s for s in RECORD_SPECS}
+        return {s.name: s for s in FLEET_NODE_PARAMETERS}
+    from gear_dynamics_ros.nodes.mcap_recording import RECORD_SPECS
+    from gear_dynamics_ros.nodes.recorder_node import NAMESPACES_SPEC
+
+    return {s.name: s for s in (*RECORD_SPECS, NAMESPACES_SPEC)}
 
 
 def _parse(parser_factory, args: list[str]) -> str | None:

@@ -212,6 +212,7 @@ class FleetNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10, event_callbacks=QUIET_PUBLISHER)
         self._clock_pub = None if self._realtime else self.create_publisher(ClockMsg, "/clock", 10,
                                                                             event_callbacks=QUIET_PUBLISHER)
+        self._gate.attach(self, None, self._apply)
         self.create_subscription(Float64, "speed", lambda m: self._to_all("speed", m), 10)
         self.create_subscription(Float64, "damping", lambda m: self._to_all("damping", m), 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -231,6 +232,13 @@ class FleetNode(Node):
                                      "them (the file lists its gearboxes)")
             return read_fleet_file(n["fleet_file"], base)
         return copies(n["count"], base, n["seed"])
+
+    def _apply(self, params: list[Parameter]) -> None:
+        """The fleet's runtime parameter (max_backlog; the gate refuses the read-only ones)."""
+        for p in params:
+            if p.name == "max_backlog":
+                self._node["max_backlog"] = p.value
+                self._schedule.max_backlog_s = p.value
 
     # ------------------------------------------------------------------ batches
 
