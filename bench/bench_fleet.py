@@ -120,7 +120,7 @@ def main() -> None:
     ap.add_argument("--streams", nargs="+", default=None, help="every gearbox's streams (default: fleet_node's)")
     args = ap.parse_args()
     streams = ", ".join(args.streams) if args.streams else "fleet_node's default (poincare, accelerometer, tachometer/pulses)"
-    print(f"- fleet_node, count:=M copies of config/paper.yaml, streams: {streams}; {os.cpu_count()} cores; one "
+    print(f"fleet_node, count:=M copies of config/paper.yaml, streams: {streams}; {os.cpu_count()} cores; one "
           f"subscriber process on every gearbox's accelerometer; {args.seconds:g} s measured per run\n")
     print("| M | real time: slowest / median gearbox, share of 51.2 kHz received | fleet CPU (cores) | "
           "subscriber CPU (cores) | fleet compute share | headroom (1 / compute share) | skips | "
@@ -133,7 +133,7 @@ def main() -> None:
         print(f"| {m} | {100 * rt['slowest']:.1f} % / {100 * rt['median']:.1f} % | {rt['fleet_cpu']:.2f} | "
               f"{rt['subscriber_cpu']:.2f} | {rt['compute_share']:.3f} | {1 / rt['compute_share']:.2f}x | "
               f"{rt['skips']} | {fast['rtf']:.2f} | {fast['slowest']:.2f} | {fast['fleet_cpu']:.2f} |", flush=True)
-    print(f"\n- threads: the fleet's worker threads ({rt['threads']} here: one per core, at most one per gearbox)")
+    print(f"\nthreads: the fleet's worker threads ({rt['threads']} here: one per core, at most one per gearbox)")
 
 
 if __name__ == "__main__":
