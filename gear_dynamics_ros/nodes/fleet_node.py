@@ -50,7 +50,7 @@ from .diagnostics import CpuShare, diagnostic_array, make_status
 from .executor import DirectExecutor
 from .parameter_gate import CommandLineParameters, ParameterGate, ros_value
 from .realtime import RealtimeSchedule
-from .sim_node import CLOSE_ACK_S, DIAGNOSTICS_PERIOD_S, MAX_BATCH_FACTOR, BatchOutputs, SimNode, _stamp
+from .sim_node import CLOSE_ACK_S, DIAGNOSTICS_PERIOD_S, MAX_BATCH_FACTOR, SimNode, _stamp
 from .spin import QUIET_PUBLISHER, run_until_signal
 
 NODE_NAME = "fleet_node"
@@ -81,12 +81,12 @@ class GearboxNode(SimNode):
         self._truth_pub = self.create_publisher(String, "ground_truth", LATCHED, event_callbacks=QUIET_PUBLISHER)
         self.publish_truth()
 
-    def step(self, n: int) -> BatchOutputs:
-        """Integrate n samples and serialize them (a worker thread: no ROS entity is touched)."""
+    def step(self, n: int) -> None:
+        """Integrate n samples and publish them (in a worker thread: one gearbox is in one thread at a time, and
+        rclpy's publishers may publish from any thread)."""
         start = time.perf_counter()
-        out = self.batch_outputs(self._stepper.advance(n))
+        self.publish_batch(self.batch_outputs(self._stepper.advance(n)))
         self.busy_s += time.perf_counter() - start
-        return out
 
     def follow_laws(self, t_s: float, n: int) -> None:
         """Before a batch starting at simulated time t_s: the speed profile's speed, else sim_node's ramp."""
@@ -256,11 +256,11 @@ class FleetNode(Node):
         for g in self.gearboxes:
             g.follow_laws(t_s, n)
         if self._pool is not None:
-            outputs = list(self._pool.map(lambda g: g.step(n), self.gearboxes))
+            for _ in self._pool.map(lambda g: g.step(n), self.gearboxes):
+                pass  # each gearbox done (an exception is raised here)
         else:
-            outputs = [g.step(n) for g in self.gearboxes]
-        for g, out in zip(self.gearboxes, outputs, strict=True):
-            g.publish_batch(out)
+            for g in self.gearboxes:
+                g.step(n)
         self._index += n
         for g in self.gearboxes:
             g.fleet_time_s = self._index / self._rate

@@ -52,7 +52,8 @@ def ament_env(prefix: Path) -> dict[str, str]:
 
 
 def test_colcon_installs_the_ament_layout(workspace):
-    assert (workspace / "lib" / "gear_dynamics_ros" / "sim_node").is_file()
+    for exe in ("sim_node", "fleet_node", "analysis_node", "recorder_node", "condition_node", "view_node"):
+        assert (workspace / "lib" / "gear_dynamics_ros" / exe).is_file(), exe
     share = workspace / "share" / "gear_dynamics_ros"
     assert (share / "package.xml").is_file()
     assert (share / "config" / "paper.yaml").is_file() and (share / "config" / "physical.yaml").is_file()
