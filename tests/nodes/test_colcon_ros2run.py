@@ -94,9 +94,10 @@ def test_ros2run_lookup_starts_the_node_and_data_arrives(workspace, launch, ros_
     assert sim.stop() == 0
 
 
-def test_launch_file_parses_and_names_what_exists():
+@pytest.mark.parametrize("name, source", [("gear_dynamics.launch.py", "sim_node"), ("fleet.launch.py", "fleet_node")])
+def test_launch_file_parses_and_names_what_exists(name, source):
     """launch is not installable here: check the file's structure, executables and defaults statically."""
-    path = ROOT / "launch" / "gear_dynamics.launch.py"
+    path = ROOT / "launch" / name
     tree = ast.parse(path.read_text())
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
     named = {kw.arg: kw.value for c in calls for kw in c.keywords}
@@ -105,7 +106,7 @@ def test_launch_file_parses_and_names_what_exists():
     setup = (ROOT / "setup.py").read_text()
     for exe in executables:
         assert f"{exe} = gear_dynamics_ros" in setup, f"launch names {exe}, which setup.py does not install"
-    assert "sim_node" in executables
+    assert source in executables
     assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
     assert "package" in named
     for c in calls:
