@@ -220,13 +220,19 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
                 p.kill()
 
 
-def _prepare(params_file: str | None, seconds: float, record_dir: str) -> tuple[Path, Path, dict[str, str]]:
-    """The parameter file, the recording directory (made, checked writable) and the nodes' environment."""
+def _params_path(params_file: str | None, seconds: float) -> Path:
+    """The parameter file (checked), after checking seconds."""
     if not seconds > 0:
         raise ParameterError(f"--seconds = {seconds!r}: allowed: > 0")
     params = Path(params_file) if params_file else default_preset_path("paper")
     if not params.is_file():
         raise ParameterError(f"--config {str(params)!r}: no such file")
+    return params
+
+
+def _prepare(record_dir: str) -> tuple[Path, dict[str, str]]:
+    """The recording directory (made, checked writable) and the nodes' environment; called once every argument
+    has been checked (a refused run writes nothing)."""
     record = Path(record_dir).resolve()
     if record.exists() and not record.is_dir():
         raise ParameterError(f"--record-dir {str(record)!r}: is a file, not a directory")
@@ -246,7 +252,7 @@ def _prepare(params_file: str | None, seconds: float, record_dir: str) -> tuple[
     profile = discovery_profile()
     if profile.is_file() and not any(env.get(v) for v in PROFILE_VARIABLES):
         env.update(dict.fromkeys(PROFILE_VARIABLES, str(profile)))
-    return params, record, env
+    return record, env
 
 
 def run_live(params_file: str | None, seconds: float, record_dir: str, sets: list[str], as_json: bool = False,
@@ -254,8 +260,9 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
     """The run; view_port: also view_node, serving on 127.0.0.1:view_port (0: any free port), None: no view."""
     if view_port is not None and not 0 <= view_port <= 65535:
         raise ParameterError(f"--view-port = {view_port!r}: allowed: 0 to 65535 (0: any free port)")
-    params, record, env = _prepare(params_file, seconds, record_dir)
+    params = _params_path(params_file, seconds)
     extra = sim_node_overrides(params, sets)
+    record, env = _prepare(record_dir)
     before = set(record.glob("*.mcap"))
     logs = record / "ros_log"
     logs.mkdir(exist_ok=True)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..model.parameters import ParameterError
-from .live import START_UP_LIMIT_S, STREAMING_BYTES, _prepare, _shown, _start, _stop
+from .live import START_UP_LIMIT_S, STREAMING_BYTES, _params_path, _prepare, _shown, _start, _stop
 
 #: the fleet status keys the summary keeps
 FLEET_KEYS = ("gearboxes", "threads", "real_time_factor", "compute_share", "headroom", "process_cpu_share",
@@ -117,10 +117,11 @@ def run_live_fleet(fleet_file: str, params_file: str | None, seconds: float, rec
                    as_json: bool = False) -> int:
     if not Path(fleet_file).is_file():
         raise ParameterError(f"--fleet {fleet_file!r}: no such file")
-    params, record, env = _prepare(params_file, seconds, record_dir)
+    params = _params_path(params_file, seconds)
     from ..fleet import read_fleet_file
 
     fleet = read_fleet_file(fleet_file, {})  # refused here, in one line, before any node starts
+    record, env = _prepare(record_dir)
     # the recorder subscribes to every gearbox from its start (a pattern would find them as discovery does)
     names = ",".join(g.name for g in fleet.gearboxes)
     before = set(record.glob("*.mcap"))
