@@ -42,7 +42,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, String
 
-from ..fleet import FLEET_NODE_PARAMETERS, GEARBOX_SPECS, Fleet, GearboxSpec, copies, ground_truth, read_fleet_file
+from ..fleet import (
+    FLEET_NODE_PARAMETERS,
+    FLEET_WIDE,
+    GEARBOX_SPECS,
+    Fleet,
+    GearboxSpec,
+    copies,
+    ground_truth,
+    read_fleet_file,
+)
 from ..model.node_parameters import NODE_PARAMETERS
 from ..model.parameters import ParameterError, node_blocks
 from ..solver.warmup import prepare_kernels
@@ -122,6 +131,12 @@ class GearboxNode(SimNode):
             changes.append(None)
         if changes:
             self.publish_truth()
+
+    def _check(self, params: list[Parameter]) -> str | None:
+        for p in params:
+            if p.name in FLEET_WIDE:
+                return f"{p.name} is the fleet's (one schedule for every gearbox): set it on /{NODE_NAME}"
+        return super()._check(params)
 
     def _apply(self, params: list[Parameter]) -> None:
         if self.spec.speed_profile is not None and not self._law_update and \

@@ -200,6 +200,10 @@ def test_ground_truth_follows_the_laws_and_the_inputs(ros_env, tmp_path, started
     new = probe.strings[truths[0]][-1]
     assert new["fault_gear"] == "planet" and new["fault_severity"] == 0.2 and new["faulty"]
     assert all(d["healthy"] for d in probe.strings[truths[1]])  # its neighbour untouched
+    future = setter.call_async(SetParameters.Request(parameters=[Parameter("max_backlog", value=2.0).to_parameter_msg()]))
+    probe.spin_until(future.done, MATCH_TIMEOUT_S, "set_parameters")
+    (result,) = future.result().results
+    assert not result.successful and "set it on /fleet_node" in result.reason  # one schedule for all
 
     # a fleet-wide speed, then a refused one on gearbox_02 alone
     speed = probe.node.create_publisher(Float64, "/speed", 10)
