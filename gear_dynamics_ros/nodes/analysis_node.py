@@ -58,7 +58,7 @@ from ..analysis.rolling import (
 )
 from ..model.parameters import ParameterError, ParameterSpec
 from . import messages
-from .diagnostics import CpuShare, diagnostic_array, make_status, sim_status_name
+from .diagnostics import CpuShare, diagnostic_array, make_status, namespaced_name, sim_status_name
 from .mcap_recording import (
     DATA_QOS,
     DEFAULT_QOS,
@@ -418,7 +418,7 @@ class AnalysisNode(McapRecording, Node):
         self._diag_pub.publish(diagnostic_array(self, statuses))  # recorded by the /diagnostics subscription
 
     def _status(self, what: str, level: bytes, message: str, values: dict[str, Any]) -> DiagnosticStatus:
-        return make_status(self.get_name(), what, level, message, values)
+        return make_status(namespaced_name(self.get_namespace(), self.get_name()), what, level, message, values)
 
     def _waiting(self) -> str | None:
         a = self._analysis

@@ -35,7 +35,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from ..analysis import condition
 from ..model.parameters import SPECS_BY_NAME, ParameterSpec, validate
 from . import messages
-from .diagnostics import diagnostic_array, make_status
+from .diagnostics import diagnostic_array, make_status, namespaced_name
 from .mcap_recording import DEFAULT_QOS, IN_DATA_QOS, LATCHED_QOS
 from .parameter_gate import CommandLineParameters, ParameterGate
 from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
@@ -200,7 +200,7 @@ class ConditionNode(Node):
             values["window_s"] = f"{self._last['window_s']:.3f}"
         level, message = ((DiagnosticStatus.WARN, self._problem) if self._problem
                           else (DiagnosticStatus.OK, f"{self._windows} windows analysed"))
-        status = make_status(self.get_name(), "condition", level, message, values)
+        status = make_status(namespaced_name(self.get_namespace(), self.get_name()), "condition", level, message, values)
         self._diag_pub.publish(diagnostic_array(self, [status]))
 
 

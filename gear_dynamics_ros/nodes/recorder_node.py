@@ -44,7 +44,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 
 from ..model.parameters import ParameterSpec
 from . import messages
-from .diagnostics import CpuShare, diagnostic_array, make_status
+from .diagnostics import CpuShare, diagnostic_array, make_status, namespaced_name
 from .mcap_recording import (
     DATA_QOS,
     DEFAULT_QOS,
@@ -245,7 +245,7 @@ class RecorderNode(McapRecording, Node):
     # ------------------------------------------------------------------ diagnostics
 
     def _status(self, what: str, level: bytes, message: str, values: dict[str, Any]) -> DiagnosticStatus:
-        return make_status(self.get_name(), what, level, message, values)
+        return make_status(namespaced_name(self.get_namespace(), self.get_name()), what, level, message, values)
 
     def _publish_diagnostics(self) -> None:
         status = self._recording_status(time.monotonic())

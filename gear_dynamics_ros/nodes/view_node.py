@@ -52,7 +52,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from ..model.parameters import ParameterError, ParameterSpec
 from . import messages
 from . import view_channels as vc
-from .diagnostics import CpuShare, diagnostic_array, make_status, sim_status_name
+from .diagnostics import CpuShare, diagnostic_array, make_status, namespaced_name, sim_status_name
 from .mcap_recording import DEFAULT_QOS, LATCHED_QOS
 from .parameter_gate import CommandLineParameters, ParameterGate
 from .spin import QUIET_PUBLISHER, QUIET_SUBSCRIPTION, run_until_signal
@@ -329,7 +329,7 @@ class ViewNode(Node):
             level, text = DiagnosticStatus.STALE, "waiting for mesh_displacement/description"
         else:
             level, text = DiagnosticStatus.OK, f"serving {self._view.url}"
-        status = make_status(self.get_name(), "view", level, text, values)
+        status = make_status(namespaced_name(self.get_namespace(), self.get_name()), "view", level, text, values)
         self._diag_pub.publish(diagnostic_array(self, [status]))
 
     # ------------------------------------------------------------------ parameters

@@ -325,3 +325,40 @@ def test_live_fleet_runs_and_summarises_each_gearbox(ros_env, tmp_path):
                              text=True, timeout=60, stdin=subprocess.DEVNULL)
     assert refused.returncode != 0 and "put per-gearbox overrides in the fleet file" in refused.stderr
     assert len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+
+
+def test_the_package_consumers_work_on_one_gearbox_by_namespace(ros_env, tmp_path, started):
+    """analysis_node and condition_node, unchanged, each on one gearbox of a fleet with a namespace remap:
+    analysis_node classifies gearbox_01's motion (its statuses named by its namespace, reading gearbox_01's
+    simulation status), condition_node finds the faulty planet 3 of gearbox_02 live."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import String
+
+    from tests.support import AnalysisProcess
+
+    fleet_file = tmp_path / "fleet.yaml"
+    fleet_file.write_text("fleet:\n  set: {xi: 0.12}\n  gearboxes:\n    - {}\n"
+                          "    - {fault_gear: planet, fault_planet: 3, fault_severity: 0.8}\n")
+    probe = TopicProbe(ros_env["domain"])
+    started.append(probe)
+    motion, conditions, statuses = [], [], set()
+    probe.node.create_subscription(String, "/gearbox_01/motion", lambda m: motion.append(json.loads(m.data)), 10)
+    probe.node.create_subscription(String, "/gearbox_02/condition", lambda m: conditions.append(json.loads(m.data)),
+                                   10)
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                   lambda m: statuses.update(s.name for s in m.status), 50)
+    analysis = AnalysisProcess(ros_env["env"], ros_env["logs"], ["-r", "__ns:=/gearbox_01", "-p", "record:=false",
+                                                                "-p", "classify_rate:=4.0"], "analysis_node")
+    condition = AnalysisProcess(ros_env["env"], ros_env["logs"], ["-r", "__ns:=/gearbox_02", "-p", "averaging_s:=0.5"],
+                                "condition_node")
+    fleet = FleetProcess(ros_env["env"], ros_env["logs"], [
+        "-p", f"fleet_file:={fleet_file}", "-p", "streams:=[mesh_displacement,poincare,accelerometer,tachometer/pulses]"])
+    started += [analysis, condition, fleet]
+    probe.spin_until(lambda: len(conditions) >= 2 and any(m["label"] != "settling" for m in motion), 120,
+                     "a motion verdict for gearbox_01 and two condition windows of gearbox_02", fleet)
+    verdict = next(m for m in motion if m["label"] != "settling")
+    assert verdict["label"].startswith("period-") or verdict["label"] in ("quasi-periodic", "chaotic"), verdict
+    fm4 = conditions[-1]["indicators"]["fm4"]
+    assert int(np.argmax(fm4)) == 2 and fm4[2] > 1.5 * max(fm4[:2]), fm4
+    assert {"fleet_node: fleet", "gearbox_01/sim_node: simulation", "gearbox_02/sim_node: simulation",
+            "gearbox_01/analysis_node: motion", "gearbox_02/condition_node: condition"} <= statuses, statuses
