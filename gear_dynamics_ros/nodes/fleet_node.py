@@ -86,6 +86,10 @@ class GearboxNode(SimNode):
                              **node_kwargs)
         except ParameterError as err:
             raise ParameterError(f"{spec.name}: {err}") from None
+        for speed in spec.speed_profile.speeds if spec.speed_profile is not None else ():
+            reason = self._check_speed(speed)  # the train's range, known only now
+            if reason:
+                raise ParameterError(f"{spec.name}: speed_profile: {reason}")
         self._schedule = schedule
         self._truth_pub = self.create_publisher(String, "ground_truth", LATCHED, event_callbacks=QUIET_PUBLISHER)
         self.publish_truth()
@@ -208,7 +212,10 @@ class FleetNode(Node):
                   "streams": list(n["streams"])}
         for spec in fleet.gearboxes:
             values = {**fleet.base, **shared, **spec.overrides}
-            self.gearboxes.append(GearboxNode(spec, values, self._schedule, context=self.context))
+            try:
+                self.gearboxes.append(GearboxNode(spec, values, self._schedule, context=self.context))
+            except ParameterError as err:
+                raise ParameterError(f"{fleet.source}: {err}" if fleet.source != "count" else str(err)) from None
         rates = {g._rate for g in self.gearboxes}
         if len(rates) != 1:
             raise ParameterError(f"the gearboxes' sample rates differ ({sorted(rates)} Hz); a fleet has one rate")

@@ -228,6 +228,8 @@ def test_ground_truth_follows_the_laws_and_the_inputs(ros_env, tmp_path, started
     ("fleet:\n  generate:\n    - {degrading: 1, fault_gear: sun, law: cubic, from: 0, to: 0.5, over_s: 3}\n",
      "law = 'cubic': allowed: one of linear, exponential"),
     ("fleet:\n  gearboxes:\n    - {xi: -1.0}\n", "gearboxes[0]: xi"),
+    ("fleet:\n  gearboxes:\n    - {}\n    - {speed_profile: [[0, 2000.0], [1.0, 1.0e+9]]}\n",
+     "gearbox_02: speed_profile: input_speed"),
 ])
 def test_a_bad_fleet_file_is_refused_in_one_line(ros_env, tmp_path, content, words):
     fleet_file = tmp_path / "fleet.yaml"
