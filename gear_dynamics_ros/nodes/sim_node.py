@@ -152,7 +152,8 @@ class SimNode(Node):
         gc.collect()
         gc.freeze()
         st = self._stepper
-        self.get_logger().info(
+        # a fleet says it once for all of its gearboxes
+        (self.get_logger().debug if self._fleet_member else self.get_logger().info)(
             f"simulating at {self._rate:g} samples/s, {self._nominal} per batch, "
             f"{'real time' if self._realtime else 'as fast as possible (publishing /clock)'}; "
             f"xi = {st.xi:g}, omega_m = {st.omega_m:g} (input speed {st.input_speed:.6g} rad/s), "
