@@ -364,3 +364,44 @@ def test_the_package_consumers_work_on_one_gearbox_by_namespace(ros_env, tmp_pat
     assert int(np.argmax(fm4)) == 2 and fm4[2] > 1.5 * max(fm4[:2]), fm4
     assert {"fleet_node: fleet", "gearbox_01/sim_node: simulation", "gearbox_02/sim_node: simulation",
             "gearbox_01/analysis_node: motion", "gearbox_02/condition_node: condition"} <= statuses, statuses
+
+
+def test_an_overloaded_fleet_drops_alike_and_says_so(ros_env, started):
+    """More gearboxes than the machine runs in real time (24 on 2 cores) with a short backlog limit: the fleet
+    skips ahead, says so on its status (WARN) and on every gearbox's, and every gearbox has integrated the same
+    samples: none falls behind the others."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    count = 24
+    probe = TopicProbe(ros_env["domain"])
+    started.append(probe)
+    fleet_status: list = []
+    gearboxes: dict[str, dict[str, str]] = {}  # the last message's statuses
+    warned_boxes: set[str] = set()
+
+    def on_diag(msg) -> None:
+        for s in msg.status:
+            values = {kv.key: kv.value for kv in s.values}
+            if s.name == "fleet_node: fleet":
+                fleet_status.append((s.level, s.message, values))
+            elif s.name.endswith("/sim_node: simulation"):
+                gearboxes[s.name] = values
+                if s.level == DiagnosticStatus.WARN and "cannot keep up" in s.message:
+                    warned_boxes.add(s.name)
+
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    fleet = FleetProcess(ros_env["env"], ros_env["logs"], ["-p", f"count:={count}", "-p", "max_backlog:=0.05"])
+    started.append(fleet)
+    probe.spin_until(lambda: any(v.get("skips", "0") != "0" for _, _, v in fleet_status), 120,
+                     "the fleet skipping ahead", fleet)
+    warned = [(lvl, text) for lvl, text, v in fleet_status if v.get("skips", "0") != "0"]
+    assert any(lvl == DiagnosticStatus.WARN and "cannot keep up" in text and "every gearbox skips ahead alike" in text
+               for lvl, text in warned), warned
+    probe.spin_until(lambda: len(gearboxes) == count and len(warned_boxes) == count, 30,
+                     "every gearbox's status saying so", fleet)
+    simulated = {name: float(v["simulated_time_s"]) for name, v in gearboxes.items()}
+    # the statuses of one message: every gearbox at the same sample, with the same drops
+    assert len(set(simulated.values())) == 1, simulated
+    assert len({v["dropped_samples"] for v in gearboxes.values()}) == 1
+    assert int(next(iter(gearboxes.values()))["dropped_samples"]) > 0
+    assert fleet.stop() == 0
