@@ -460,10 +460,13 @@ class SimNode(Node):
         doc = messages.stream_description(
             st.train.channels, st.sample_rate, st.train.w_d, st.train.nominal_clearance, self._resolved()
         )
+        # the data topics published (parameter streams), so a consumer knows which of the columns below come
+        doc["streams"] = [name for name in STREAMS if name in self._pubs]
         if self._sensor is not None:
             doc["sensor_topics"] = {
                 name: {"columns": cols, "unit": messages.SENSOR_UNITS[name]}
                 for name, cols in messages.sensor_columns(st.train.channels, st.params.num_stages).items()
+                if name in self._pubs
             }
         self._description_pub.publish(messages.pack_description(doc))
 

@@ -293,7 +293,9 @@ def signal_sources(description: Mapping[str, Any]) -> dict[str, tuple[str, int, 
     """signal name -> (ROS topic, column, unit) of every column a stream description offers (time excluded)."""
     out: dict[str, tuple[str, int, str]] = {}
     units = description.get("units", {})
-    for i, name in enumerate(description.get("columns", [])):
+    # a description without "streams" (an older sim_node) published every topic
+    published = "mesh_displacement" in description.get("streams", ["mesh_displacement"])
+    for i, name in enumerate(description.get("columns", []) if published else []):
         if i:
             out[name] = ("mesh_displacement", i, str(units.get(name, "")))
     for topic, info in (description.get("sensor_topics") or {}).items():

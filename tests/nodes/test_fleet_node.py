@@ -109,13 +109,18 @@ def test_a_gearbox_streams_what_sim_node_streams_alone(ros_env, tmp_path, starte
         """))
     streams = "streams:=[mesh_displacement,accelerometer,poincare]"
     topics = [f"/gearbox_0{i}/{s}" for i in (1, 2, 3) for s in ("mesh_displacement", "accelerometer")]
-    probe = TopicProbe(ros_env["domain"], tables=[*topics, "/mesh_displacement", "/accelerometer"])
+    probe = TopicProbe(ros_env["domain"], tables=[*topics, "/mesh_displacement", "/accelerometer"],
+                       strings=["/gearbox_02/mesh_displacement/description"])
     started.append(probe)
     fleet = FleetProcess(ros_env["env"], ros_env["logs"], ["-p", f"fleet_file:={fleet_file}", "-p", "realtime:=false",
                                                             "-p", streams])
     started.append(fleet)
     probe.spin_until(lambda: all(len(probe.rows[t]) >= 30 for t in topics), 90, "30 batches of every gearbox", fleet)
     assert fleet.stop() == 0
+    description = probe.strings["/gearbox_02/mesh_displacement/description"][-1]
+    assert description["streams"] == ["mesh_displacement", "poincare", "accelerometer"]
+    assert list(description["sensor_topics"]) == ["accelerometer"]  # what is published, no more
+    assert description["parameters"]["fault_gear"] == "planet" and description["parameters"]["accelerometer_seed"] == 100
     single = SimProcess(ros_env["env"], ros_env["logs"], [
         "-p", "realtime:=false", "-p", "fault_gear:=planet", "-p", "fault_planet:=2", "-p", "fault_severity:=0.4",
         "-p", "input_speed:=2500.0", "-p", "accelerometer_seed:=100", "-p", streams])

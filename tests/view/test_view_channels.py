@@ -98,6 +98,11 @@ def test_signals_are_found_in_the_description():
     assert "t" not in sources
     line = vc.unknown_signal_message("a_stage3", sources)
     assert "\n" not in line and line.startswith("signals: 'a_stage3' is not a column of the stream; allowed: ")
+    # a fleet gearbox's default streams: no mesh_displacement, so none of its columns is offered
+    fleet = {**description(), "streams": ["poincare", "accelerometer", "tachometer/pulses"]}
+    fleet["sensor_topics"] = {k: v for k, v in fleet["sensor_topics"].items() if k in fleet["streams"]}
+    sources = vc.signal_sources(fleet)
+    assert "x_r1p1" not in sources and "f_s1p1" not in sources and sources["a_stage1"] == ("accelerometer", 1, "m/s^2")
     assert "accelerometer: a_stage1, a_stage2, input_shaft_angle" in line
 
 
