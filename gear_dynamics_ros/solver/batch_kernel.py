@@ -403,9 +403,25 @@ def _take_rows(F, dst, src, count):
             F[(dst + r) * LANES + m] = F[(dst + r) * LANES + m] if keep else F[(src + r) * LANES + m]
 
 
+@_inline
+def _copy_rows(F, dst, src, count):
+    """Rows src.. into rows dst.. in every lane (one contiguous stretch: the lanes are innermost)."""
+    for r in range(count * LANES):
+        F[dst * LANES + r] = F[src * LANES + r]
+
+
 @_jit
 def _accept_pass(F):
     """Lanes whose trial is accepted: its end (state, phase cos/sin, excitation, force table) is the start."""
+    every = True
+    for m in range(LANES):
+        every = every and F[R_ACCEPT * LANES + m] != 0.0
+    if every:  # the common case: plain copies, which vectorise (the masked select compiles to scalar loads)
+        _copy_rows(F, R_W + W_U * NBOD, R_W + W_NEW_U * NBOD, 2 * NBOD)
+        _copy_rows(F, R_CS + C0 * NST, R_CS + CE * NST, 2 * NST)
+        _copy_rows(F, R_EX + START * NEX * NM, R_EX + END * NEX * NM, NEX * NM)
+        _copy_rows(F, R_FROZEN + 2 * START * NM, R_FROZEN + 2 * END * NM, 2 * NM)
+        return
     _take_rows(F, R_W + W_U * NBOD, R_W + W_NEW_U * NBOD, 2 * NBOD)
     _take_rows(F, R_CS + C0 * NST, R_CS + CE * NST, 2 * NST)
     _take_rows(F, R_EX + START * NEX * NM, R_EX + END * NEX * NM, NEX * NM)
