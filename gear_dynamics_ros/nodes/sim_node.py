@@ -9,8 +9,9 @@ plus ``input_speed`` (rad/s of sun 1, the same value as ``omega_m``),
 At runtime ``xi``, ``omega_m`` / ``input_speed``, ``backlash``, ``torque_in``, the fault and wear keys,
 ``tolerance``, ``speed_ramp_limit`` and ``max_backlog`` can change; the rest is read-only.
 
-Topics: subscribes ``speed`` and ``damping`` (std_msgs/Float64); publishes
-``mesh_displacement``, ``poincare`` (std_msgs/Float64MultiArray),
+Topics: subscribes ``speed`` and ``damping`` (std_msgs/Float64); publishes (those of
+``streams``, by default all) ``mesh_displacement``, ``poincare``, the sensor tables
+(std_msgs/Float64MultiArray),
 ``mesh_displacement/description`` (std_msgs/String, latched JSON),
 ``/diagnostics`` and, with ``realtime: false``, ``/clock``. The layouts are
 documented in :mod:`.messages`.
