@@ -220,6 +220,17 @@ def _stop(procs: dict[str, subprocess.Popen]) -> None:
                 p.kill()
 
 
+def exit_codes_and_recordings(procs: dict[str, subprocess.Popen], record: Path, before: set[Path], logs: Path
+                              ) -> tuple[dict[str, int], list[Path]]:
+    """After the nodes stopped: their exit codes, and the MCAP files the run wrote (oldest first; none is said on
+    stderr)."""
+    codes = {n: p.returncode for n, p in procs.items()}
+    new = sorted(set(record.glob("*.mcap")) - before, key=lambda p: p.stat().st_mtime)
+    if not new:
+        print(f"gear-dynamics live: no recording was written (exit codes {codes}); logs in {logs}", file=sys.stderr)
+    return codes, new
+
+
 def _params_path(params_file: str | None, seconds: float) -> Path:
     """The parameter file (checked), after checking seconds."""
     if not seconds > 0:
@@ -280,10 +291,8 @@ def run_live(params_file: str | None, seconds: float, record_dir: str, sets: lis
         _wait_then_run(procs, record, before, logs, seconds)
     finally:
         _stop(procs)
-    codes = {n: p.returncode for n, p in procs.items()}
-    new = sorted(set(record.glob("*.mcap")) - before, key=lambda p: p.stat().st_mtime)
+    codes, new = exit_codes_and_recordings(procs, record, before, logs)
     if not new:
-        print(f"gear-dynamics live: no recording was written (exit codes {codes}); logs in {logs}", file=sys.stderr)
         return 1
     summary = {"exit_codes": codes, "recordings": [summarise_recording(p) for p in new]}
     if as_json:

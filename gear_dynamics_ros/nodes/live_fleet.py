@@ -11,7 +11,6 @@ for the fleet, its last "fleet_node: fleet" status (real-time factor, headroom, 
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,16 @@ from typing import Any
 import numpy as np
 
 from ..model.parameters import ParameterError
-from .live import START_UP_LIMIT_S, STREAMING_BYTES, _params_path, _prepare, _shown, _start, _stop
+from .live import (
+    START_UP_LIMIT_S,
+    STREAMING_BYTES,
+    _params_path,
+    _prepare,
+    _shown,
+    _start,
+    _stop,
+    exit_codes_and_recordings,
+)
 
 #: the fleet status keys the summary keeps
 FLEET_KEYS = ("gearboxes", "threads", "real_time_factor", "compute_share", "headroom", "process_cpu_share",
@@ -150,10 +158,8 @@ def run_live_fleet(fleet_file: str, params_file: str | None, seconds: float, rec
             time.sleep(0.1)
     finally:
         _stop(procs)
-    codes = {n: p.returncode for n, p in procs.items()}
-    new = sorted(set(record.glob("*.mcap")) - before, key=lambda p: p.stat().st_mtime)
+    codes, new = exit_codes_and_recordings(procs, record, before, logs)
     if not new:
-        print(f"gear-dynamics live: no recording was written (exit codes {codes}); logs in {logs}", file=sys.stderr)
         return 1
     summary = {"exit_codes": codes, **summarise_fleet_recording(new)}
     print(json.dumps(summary, indent=2) if as_json else "\n".join(format_fleet_summary(summary)))
