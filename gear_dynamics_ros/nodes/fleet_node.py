@@ -53,12 +53,12 @@ from ..fleet import (
     read_fleet_file,
 )
 from ..model.node_parameters import NODE_PARAMETERS
-from ..model.parameters import ParameterError, node_blocks
+from ..model.parameters import ParameterError, is_shared_block, node_blocks
 from ..solver.warmup import prepare_kernels
 from .diagnostics import CpuShare, diagnostic_array, make_status
 from .executor import DirectExecutor
 from .parameter_gate import CommandLineParameters, ParameterGate, ros_value
-from .realtime import RealtimeSchedule
+from .realtime import RealtimeSchedule, batch_size
 from .sim_node import CLOSE_ACK_S, DIAGNOSTICS_PERIOD_S, MAX_BATCH_FACTOR, SimNode, _stamp
 from .spin import QUIET_PUBLISHER, run_until_signal
 
@@ -68,11 +68,12 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Relia
 
 
 class GearboxNode(SimNode):
-    """One gearbox of a fleet: a sim_node whose batches, /clock and /diagnostics the fleet drives."""
+    """One gearbox of a fleet: a sim_node whose batches, /clock and /diagnostics the fleet drives (the fleet
+    gives it the fleet's schedule once every gearbox is made)."""
 
     _fleet_member = True
 
-    def __init__(self, spec: GearboxSpec, values: dict[str, Any], schedule: RealtimeSchedule, **node_kwargs: Any):
+    def __init__(self, spec: GearboxSpec, values: dict[str, Any], **node_kwargs: Any):
         overrides = []
         for name, value in values.items():
             s = GEARBOX_SPECS.get(name) or NODE_PARAMETERS.get(name)
@@ -90,7 +91,6 @@ class GearboxNode(SimNode):
             reason = self._check_speed(speed)  # the train's range, known only now
             if reason:
                 raise ParameterError(f"{spec.name}: speed_profile: {reason}")
-        self._schedule = schedule
         self._truth_pub = self.create_publisher(String, "ground_truth", LATCHED, event_callbacks=QUIET_PUBLISHER)
         self.publish_truth()
 
@@ -114,17 +114,16 @@ class GearboxNode(SimNode):
     def update_laws(self, t_s: float) -> None:
         """Every update_period_s: the degradation's severity set as a parameter (the step is re-measured), the
         profile's speed written back to the parameters; the ground truth republished if anything changed."""
-        changes = []
+        changed = False
         if self.spec.degradation is not None:
             severity = self.spec.degradation.severity(t_s)
             if severity != self._params.fault_severity:
-                changes.append(Parameter("fault_severity", Parameter.Type.DOUBLE, severity))
-        if changes:
-            self._law_update = True
-            try:
-                self.set_parameters(changes)
-            finally:
-                self._law_update = False
+                self._law_update = True
+                try:
+                    self.set_parameters([Parameter("fault_severity", Parameter.Type.DOUBLE, severity)])
+                finally:
+                    self._law_update = False
+                changed = True
         if self.spec.speed_profile is not None and self._stepper.omega_m != self._params.omega_m:
             st = self._stepper
             self._params = self._params.replace(omega_m=st.omega_m)
@@ -132,8 +131,8 @@ class GearboxNode(SimNode):
                 self.set_parameters([Parameter("omega_m", Parameter.Type.DOUBLE, st.omega_m),
                                      Parameter("input_speed", Parameter.Type.DOUBLE, st.input_speed)])
             self._publish_description()
-            changes.append(None)
-        if changes:
+            changed = True
+        if changed:
             self.publish_truth()
 
     def _check(self, params: list[Parameter]) -> str | None:
@@ -180,7 +179,7 @@ def _base_values(command_line: CommandLineParameters) -> dict[str, Any]:
     base: dict[str, Any] = {}
     for _path, data in command_line.files:
         for key, block in node_blocks(data, "/sim_node"):
-            shared = str(key).strip() in ("/**", "**")
+            shared = is_shared_block(key)
             base.update({k: v for k, v in block.items() if not shared or k in GEARBOX_SPECS or k == "input_speed"})
     for node, name, value in command_line.assignments:
         if node is not None and node.strip("/") == "sim_node":
@@ -203,23 +202,24 @@ class FleetNode(Node):
         prepare_kernels(self.get_logger().warn, self.get_logger().info)
         fleet = self._fleet(_base_values(command_line))
         n = self._node
-        self._rate = float(fleet.base.get("sample_rate", 51200.0))
-        self._nominal = max(1, round(self._rate / n["batch_rate"]))
         self._realtime = bool(n["realtime"])
-        self._schedule = RealtimeSchedule(self._rate, self._nominal, n["max_backlog"], MAX_BATCH_FACTOR)
         started = time.monotonic()
         shared = {"realtime": n["realtime"], "batch_rate": n["batch_rate"], "max_backlog": n["max_backlog"],
                   "streams": list(n["streams"])}
         for spec in fleet.gearboxes:
             values = {**fleet.base, **shared, **spec.overrides}
             try:
-                self.gearboxes.append(GearboxNode(spec, values, self._schedule, context=self.context))
+                self.gearboxes.append(GearboxNode(spec, values, context=self.context))
             except ParameterError as err:
                 raise ParameterError(f"{fleet.source}: {err}" if fleet.source != "count" else str(err)) from None
         rates = {g._rate for g in self.gearboxes}
         if len(rates) != 1:
             raise ParameterError(f"the gearboxes' sample rates differ ({sorted(rates)} Hz); a fleet has one rate")
         self._rate = rates.pop()
+        self._nominal = max(1, round(self._rate / n["batch_rate"]))
+        self._schedule = RealtimeSchedule(self._rate, self._nominal, n["max_backlog"], MAX_BATCH_FACTOR)
+        for g in self.gearboxes:
+            g._schedule = self._schedule  # one schedule: each gearbox's statuses report the fleet's drops
         threads = n["threads"] or min(os.cpu_count() or 1, len(self.gearboxes))
         self._threads = min(threads, len(self.gearboxes))
         self._pool = ThreadPoolExecutor(self._threads, thread_name_prefix="gearbox") if self._threads > 1 else None
@@ -266,14 +266,9 @@ class FleetNode(Node):
 
     def _on_batch(self) -> None:
         start = time.perf_counter()
-        if self._realtime:
-            n, dropped = self._schedule.next_batch(time.monotonic(), self._index)
-            if dropped:
-                self._report_skip(dropped)
-            if n <= 0:
-                return
-        else:
-            n = self._nominal
+        n = batch_size(self._schedule, self._realtime, self._index, self._report_skip)
+        if n <= 0:
+            return
         t_s = self._index / self._rate
         for g in self.gearboxes:
             g.follow_laws(t_s, n)

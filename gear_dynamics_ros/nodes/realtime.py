@@ -3,6 +3,8 @@ what to drop when the node cannot keep up."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 
@@ -52,3 +54,14 @@ class RealtimeSchedule:
         if self.origin_s is None:
             return None
         return max(0, self.origin_sample + int((now - self.origin_s) * self.rate) - index)
+
+
+def batch_size(schedule: RealtimeSchedule, realtime: bool, index: int, on_skip: Callable[[int], None]) -> int:
+    """Samples a node's batch timer integrates now, the next sample being index: in real time what the
+    schedule says is due (on_skip(dropped) after it skipped ahead), else one nominal batch; 0 for none."""
+    if not realtime:
+        return schedule.nominal
+    n, dropped = schedule.next_batch(time.monotonic(), index)
+    if dropped:
+        on_skip(dropped)
+    return n

@@ -101,7 +101,7 @@ def namespace_of(topic: str) -> str | None:
     for name, *_ in gearbox_topics():
         if topic.endswith("/" + name):
             ns = topic[: -len(name) - 1]
-            return ns if ns.startswith("/") and ns != "" else None
+            return ns if ns.startswith("/") else None
     return None
 
 

@@ -74,7 +74,7 @@ from ..solver.warmup import prepare_kernels
 from . import messages
 from .diagnostics import CpuShare, diagnostic_array, make_status, namespaced_name
 from .parameter_gate import CommandLineParameters, ParameterGate, spec_descriptor
-from .realtime import RealtimeSchedule
+from .realtime import RealtimeSchedule, batch_size
 from .spin import QUIET_PUBLISHER, run_until_signal
 
 NODE_NAME = "sim_node"
@@ -241,14 +241,9 @@ class SimNode(Node):
     def _on_batch(self) -> None:
         start = time.perf_counter()
         st = self._stepper
-        if self._realtime:
-            n, dropped = self._schedule.next_batch(time.monotonic(), int(st.sample_index[0]))
-            if dropped:
-                self._report_skip(dropped)
-            if n <= 0:
-                return
-        else:
-            n = self._nominal
+        n = batch_size(self._schedule, self._realtime, int(st.sample_index[0]), self._report_skip)
+        if n <= 0:
+            return
         self._apply_ramp(n)
         self.publish_batch(self.batch_outputs(st.advance(n)))
         self._busy_s += time.perf_counter() - start
