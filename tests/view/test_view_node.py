@@ -35,12 +35,18 @@ def subscribe_accelerometer(probe) -> list[np.ndarray]:
 
 
 def check_waveform(received, t_all: np.ndarray, v_all: np.ndarray, points: int) -> None:
-    """Each message: contiguous at the sample rate, at most `points`, equal to the DDS stream at those times."""
+    """Each message: contiguous at the sample rate, at most `points`, equal to the DDS stream at those times.
+
+    view_node may have buffered samples from before the probe's subscription matched; a message that reaches
+    back before the probe's first sample is checked for its shape only, and only the first two may."""
     assert received, "no waveform messages"
-    for r in received:
+    for n, r in enumerate(received):
         t, v = np.array(r.doc["time"]), np.array(r.doc["value"])
         assert len(t) == len(v) and 0 < len(t) <= points
         assert np.allclose(np.diff(t), 1.0 / SAMPLE_RATE, rtol=0, atol=1e-9), "samples not contiguous"
+        if t[0] < t_all[0]:
+            assert n < 2, f"message {n} reaches back before the stream the probe received"
+            continue
         i = np.searchsorted(t_all, t)
         assert np.all(i < len(t_all)) and np.array_equal(t_all[i], t), "times the stream did not carry"
         assert np.array_equal(v_all[i], v), "values differ from the stream's"
