@@ -131,7 +131,8 @@ class BatchStepper:
                np.empty((2, m, n, k.NST)), np.empty((m, n, k.NST), dtype=np.int64), np.empty((m, max_ev)),
                np.empty((m, max_ev, k.NC)), np.empty((m, max_ev, k.NC)))
         started = structures.first_compile_note(k)
-        k.advance(n, *self._lanes, (int(self.sub_steps), MAX_SPLITS_PER_STEP, DIVERGENCE_LIMIT), out)
+        with structures.lanes_vectorised():  # the first call compiles the kernel (or loads it from the cache)
+            k.advance(n, *self._lanes, (int(self.sub_steps), MAX_SPLITS_PER_STEP, DIVERGENCE_LIMIT), out)
         if started is not None:
             structures.log_first_compile(k, started)
         blocks = []

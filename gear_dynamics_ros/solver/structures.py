@@ -10,6 +10,7 @@ compile's cost is logged.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import logging
 import os
@@ -38,6 +39,22 @@ def batch_kernel_for(planets) -> ModuleType:
     from . import batch_kernel  # imported where a batch is used, not by every stepper
 
     return _module_for(batch_kernel, planets)
+
+
+@contextlib.contextmanager
+def lanes_vectorised():
+    """numba's superword-level (SLP) vectoriser on for the compiles inside; numba leaves it off by default.
+    The batch kernel's loops over its four lanes are unrolled whole, and straight-line code only that
+    vectoriser packs into AVX2 vectors: without it the lanes run one after another. It does not reorder
+    arithmetic, so every lane still rounds as the scalar kernel does."""
+    from numba.core import config
+
+    saved = config.SLP_VECTORIZE
+    config.SLP_VECTORIZE = 1
+    try:
+        yield
+    finally:
+        config.SLP_VECTORIZE = saved
 
 
 def _module_for(source: ModuleType, planets) -> ModuleType:
