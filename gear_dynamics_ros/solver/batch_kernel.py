@@ -16,9 +16,14 @@ row ``lanes[g]``: row r (a number below) of lane i at ``lanes[g][r * LANES + i]`
 in ``ilanes[g]``): lanes innermost. All rows of a group lie at constant distances from one base, so the
 compiler proves the lane loops free of aliasing; with each quantity an array of its own, [NBOD, M] and so
 on, it needs a run-time overlap check per pair of arrays in a loop and gives up ("too many memory
-checks"), and the loops stay scalar. Rows: see the R_ (float) and I_ (integer) constants; a lane's
-excitation row holds the kernel's quantities E..KD in the kernel's order, and the model tables
-are the stepper's (mesh, omega, minv, acc0, shaft, fault, kick_dir, kick_damp; mesh and fault column
+checks"), and the loops stay scalar. The loops over the four lanes are unrolled whole, so only numba's
+superword-level vectoriser packs them into vectors: :func:`.structures.lanes_vectorised` turns it on for
+this module's compile (numba leaves it off; without it the passes ran 3.1x slower). One lane's control
+reads its rows the same way, ``F[row * LANES + m]``, not through a strided view ``F[m::LANES]``: at
+constant distances from one base the compiler keeps values in registers across stores; through a view of
+run-time stride it reloads them (the whole batch ran 1.25x slower). Rows: see the R_ (float) and I_
+(integer) constants; a lane's excitation row holds the kernel's quantities E..KD in the kernel's order,
+and the model tables are the stepper's (mesh, omega, minv, acc0, shaft, fault, kick_dir, kick_damp; mesh and fault column
 by column, kick_dir and kick_damp mesh by mesh).
 
 How the batch handles steps cut at different times. Every lane runs its own state machine; the lanes
@@ -428,14 +433,14 @@ def _accept_pass(F):
     _take_rows(F, R_FROZEN + 2 * START * NM, R_FROZEN + 2 * END * NM, 2 * NM)
 
 
-# ---------------------------------------------------------------- one lane's control (f, i: its rows)
+# ---------------------------------------------------------------- one lane's control (lane m of F, I)
 
 
 @_inline
-def _set_mode(f, i, l, mode):
-    i[I_MODE + l] = mode
-    f[R_ACT + l] = 1.0 if mode != 0 else 0.0
-    f[R_OFF + l] = mode * f[R_B]
+def _set_mode(F, I, m, l, mode):
+    I[(I_MODE + l) * LANES + m] = mode
+    F[(R_ACT + l) * LANES + m] = 1.0 if mode != 0 else 0.0
+    F[(R_OFF + l) * LANES + m] = mode * F[R_B * LANES + m]
 
 
 @_jit
@@ -449,26 +454,27 @@ def _start_excitation(F, I, m):
 @_inline
 def _predict(F, I, m):
     """Lane m's trial step from a new start (kernel._predicted_step), and its half rotation."""
-    f, i = F[m::LANES], I[m::LANES]
-    h, h_nom, b, window = f[R_H], f[R_HNOM], f[R_B], f[R_WINDOW]
-    if i[I_STATE] == S_START:
+    h, h_nom, b, window = F[R_H * LANES + m], F[R_HNOM * LANES + m], F[R_B * LANES + m], F[R_WINDOW * LANES + m]
+    if I[I_STATE * LANES + m] == S_START:
         hs = h
         for l in range(NM):
-            x0, xd0, xdd0 = f[R_MX + X0 * NC + l], f[R_MX + XD0 * NC + l], f[R_MX + XDD0 * NC + l]
-            mode = i[I_MODE + l]
+            x0 = F[(R_MX + X0 * NC + l) * LANES + m]
+            xd0, xdd0 = F[(R_MX + XD0 * NC + l) * LANES + m], F[(R_MX + XDD0 * NC + l) * LANES + m]
+            mode = I[(I_MODE + l) * LANES + m]
             if _gap(x0, mode, b) <= (abs(xd0) + 0.5 * abs(xdd0) * hs) * hs:
                 hs = _predicted_exit(x0, xd0, xdd0, mode, b, hs)
         if h - hs <= window:
             hs = h
-        f[R_HS] = max(hs, 1e-9 * h_nom)
-    hs = f[R_HS]
+        F[R_HS * LANES + m] = max(hs, 1e-9 * h_nom)
+    hs = F[R_HS * LANES + m]
     for n in range(NST):
         if hs == h_nom:
-            rc, rs = f[R_CS + ROT_C * NST + n], f[R_CS + ROT_S * NST + n]
+            rc, rs = F[(R_CS + ROT_C * NST + n) * LANES + m], F[(R_CS + ROT_S * NST + n) * LANES + m]
         else:
-            rc, rs = math.cos(0.5 * f[R_OMEGA + n] * hs), math.sin(0.5 * f[R_OMEGA + n] * hs)
-        f[R_CS + TR_C * NST + n] = rc
-        f[R_CS + TR_S * NST + n] = rs
+            half = 0.5 * F[(R_OMEGA + n) * LANES + m] * hs
+            rc, rs = math.cos(half), math.sin(half)
+        F[(R_CS + TR_C * NST + n) * LANES + m] = rc
+        F[(R_CS + TR_S * NST + n) * LANES + m] = rs
 
 
 
@@ -476,46 +482,54 @@ def _predict(F, I, m):
 def _changes_at_end(F, I, m, hs):
     """kernel._changes_at_end for lane m: the changes to switch at the trial's end (I_CAND, R_SIG, I_NCAND)
     and the earliest one to locate instead, as (fraction of the step, mesh), mesh -1 if none."""
-    f, i = F[m::LANES], I[m::LANES]
-    b, window = f[R_B], f[R_WINDOW]
+    b, window = F[R_B * LANES + m], F[R_WINDOW * LANES + m]
     frac, which, n_cand = 1.0, -1, 0
     for l in range(NM):
-        x1, xd1, mode = f[R_MX + X1 * NC + l], f[R_MX + XD1 * NC + l], i[I_MODE + l]
+        x1, xd1 = F[(R_MX + X1 * NC + l) * LANES + m], F[(R_MX + XD1 * NC + l) * LANES + m]
+        mode = I[(I_MODE + l) * LANES + m]
         if _gap(x1, mode, b) <= abs(xd1) * window:
             nmode, sig = _exit(x1, xd1, mode, b, window)
             if nmode == 2:
-                fl, _ = _crossing_outlined(f[R_MX + X0 * NC + l], f[R_MX + XD0 * NC + l], x1, xd1, hs, mode,
-                                           _region(x1, b), b, 0.0)
+                x0, xd0 = F[(R_MX + X0 * NC + l) * LANES + m], F[(R_MX + XD0 * NC + l) * LANES + m]
+                fl, _ = _crossing_outlined(x0, xd0, x1, xd1, hs, mode, _region(x1, b), b, 0.0)
                 if fl < frac:
                     frac, which = fl, l
             elif nmode != mode:
-                i[I_CAND + n_cand], i[I_CAND + NM + n_cand], f[R_SIG + n_cand] = l, nmode, sig
+                I[(I_CAND + n_cand) * LANES + m], I[(I_CAND + NM + n_cand) * LANES + m] = l, nmode
+                F[(R_SIG + n_cand) * LANES + m] = sig
                 n_cand += 1
     if n_cand > 0:
         # as the kernel: the end's mesh accelerations from RK4's last stage (old modes)
         _mesh_accel(F, m, m + 1, W_K4, END, XDD1)
         kept = 0
         for c in range(n_cand):
-            l, nmode, guess = i[I_CAND + c], i[I_CAND + NM + c], f[R_SIG + c]
-            x1, xd1, mode = f[R_MX + X1 * NC + l], f[R_MX + XD1 * NC + l], i[I_MODE + l]
-            sig = _refine_sigma(x1, xd1, f[R_MX + XDD1 * NC + l], mode, nmode, b, guess, window)
+            l, nmode, guess = I[(I_CAND + c) * LANES + m], I[(I_CAND + NM + c) * LANES + m], F[(R_SIG + c) * LANES + m]
+            x1, xd1 = F[(R_MX + X1 * NC + l) * LANES + m], F[(R_MX + XD1 * NC + l) * LANES + m]
+            mode = I[(I_MODE + l) * LANES + m]
+            sig = _refine_sigma(x1, xd1, F[(R_MX + XDD1 * NC + l) * LANES + m], mode, nmode, b, guess, window)
             if sig == sig:  # noqa: PLR0124 - nan: not a clean crossing
-                i[I_CAND + kept], i[I_CAND + NM + kept], f[R_SIG + kept] = l, nmode, sig
+                I[(I_CAND + kept) * LANES + m], I[(I_CAND + NM + kept) * LANES + m] = l, nmode
+                F[(R_SIG + kept) * LANES + m] = sig
                 kept += 1
             elif guess > 0.0:  # crossed, but not cleanly: locate it
-                fl, _ = _crossing_outlined(f[R_MX + X0 * NC + l], f[R_MX + XD0 * NC + l], x1, xd1, hs, mode,
-                                           _region(x1, b), b, 0.0)
+                x0, xd0 = F[(R_MX + X0 * NC + l) * LANES + m], F[(R_MX + XD0 * NC + l) * LANES + m]
+                fl, _ = _crossing_outlined(x0, xd0, x1, xd1, hs, mode, _region(x1, b), b, 0.0)
                 if fl < frac:
                     frac, which = fl, l
         n_cand = kept
-    i[I_NCAND] = n_cand
+    I[I_NCAND * LANES + m] = n_cand
     return frac, which
 
 
 @_inline
-def _kick(f, l, old, new, kappa, dkappa, xd, xdd, sigma):
-    """kernel._switch_kick on lane rows f: the correction for switching mesh l from mode old to new sigma
-    after its crossing."""
+def _kick(F, I, m, c, sigma):
+    """kernel._switch_kick on lane m: the correction for switching the mesh of its contact change c from its
+    mode to the new one, sigma after its crossing (the start's excitation, the step end's mesh state)."""
+    l = I[(I_CAND + c) * LANES + m]
+    old, new = I[(I_MODE + l) * LANES + m], I[(I_CAND + NM + c) * LANES + m]
+    kappa = F[(R_EX + (START * NEX + KAP) * NM + l) * LANES + m]
+    dkappa = F[(R_EX + (START * NEX + KD) * NM + l) * LANES + m]
+    xd, xdd = F[(R_MX + XD1 * NC + l) * LANES + m], F[(R_MX + XDD1 * NC + l) * LANES + m]
     dact = (1.0 if new != 0 else 0.0) - (1.0 if old != 0 else 0.0)
     xdc = xd - xdd * sigma
     kc = kappa - dkappa * sigma
@@ -528,20 +542,21 @@ def _kick(f, l, old, new, kappa, dkappa, xd, xdd, sigma):
     cu = c * (xdc * s3 / 6.0 + fdd * s2 * s2 / 24.0)
     cud = c * xdc * s2 * s2 / 24.0
     for q in range(NBOD):
-        f[R_W + W_V * NBOD + q] += cg * f[R_KDIR + l * NBOD + q] + cd * f[R_KDAMP + l * NBOD + q]
-        f[R_W + W_U * NBOD + q] += cu * f[R_KDIR + l * NBOD + q] + cud * f[R_KDAMP + l * NBOD + q]
+        direction, damping = F[(R_KDIR + l * NBOD + q) * LANES + m], F[(R_KDAMP + l * NBOD + q) * LANES + m]
+        F[(R_W + W_V * NBOD + q) * LANES + m] += cg * direction + cd * damping
+        F[(R_W + W_U * NBOD + q) * LANES + m] += cu * direction + cud * damping
 
 
 @_inline
-def _report_gap(f, i, hs):
+def _report_gap(F, I, m, hs):
     """kernel._report_gap: time from the end of a step of hs to the lane's next sample or Poincare event."""
-    t_end = f[R_TAU] + hs
-    next_sample = (i[I_SAMPLE] + 1) * f[R_DTAU]
+    t_end = F[R_TAU * LANES + m] + hs
+    next_sample = (I[I_SAMPLE * LANES + m] + 1) * F[R_DTAU * LANES + m]
     if next_sample - t_end <= 1e-12 * (1.0 + t_end):
-        next_sample += f[R_DTAU]
-    gap_ev = (TWO_PI - f[R_PHASE]) / f[R_OMEGA]
+        next_sample += F[R_DTAU * LANES + m]
+    gap_ev = (TWO_PI - F[R_PHASE * LANES + m]) / F[R_OMEGA * LANES + m]
     if gap_ev <= 1e-12:
-        gap_ev += TWO_PI / f[R_OMEGA]
+        gap_ev += TWO_PI / F[R_OMEGA * LANES + m]
     return min(next_sample - t_end, gap_ev)
 
 
@@ -549,40 +564,36 @@ def _report_gap(f, i, hs):
 def _switch_at_end(F, I, m, hs, splits, max_splits):
     """kernel._switch_at_end for lane m, after its step was accepted: switch the changes found at its end,
     with the correcting kicks; early ones kept as pending, the state before them in W_EARLY_U, W_EARLY_V."""
-    f, i = F[m::LANES], I[m::LANES]
-    b = f[R_B]
-    kap, kd = R_EX + (START * NEX + KAP) * NM, R_EX + (START * NEX + KD) * NM
+    b = F[R_B * LANES + m]
     if splits >= max_splits:  # the cuts ran out: take the modes the step ends in
-        i[I_NCAND] = 0
-        i[I_PRE_OK] = 0
+        I[I_NCAND * LANES + m] = 0
+        I[I_PRE_OK * LANES + m] = 0
         for l in range(NM):
-            _set_mode(f, i, l, _region(f[R_MX + X1 * NC + l], b))
-    n_cand = i[I_NCAND]
+            _set_mode(F, I, m, l, _region(F[(R_MX + X1 * NC + l) * LANES + m], b))
+    n_cand = I[I_NCAND * LANES + m]
     for c in range(n_cand):
-        if f[R_SIG + c] >= 0.0:
-            l = i[I_CAND + c]
-            _kick(f, l, i[I_MODE + l], i[I_CAND + NM + c], f[kap + l], f[kd + l], f[R_MX + XD1 * NC + l],
-                  f[R_MX + XDD1 * NC + l], f[R_SIG + c])
-            i[I_COUNT + C_KICKS] += 1
-    report_gap = _report_gap(f, i, hs) if n_cand > 0 else 0.0
+        if F[(R_SIG + c) * LANES + m] >= 0.0:
+            l = I[(I_CAND + c) * LANES + m]
+            _kick(F, I, m, c, F[(R_SIG + c) * LANES + m])
+            I[(I_COUNT + C_KICKS) * LANES + m] += 1
+    report_gap = _report_gap(F, I, m, hs) if n_cand > 0 else 0.0
     for c in range(n_cand):
-        l, sig = i[I_CAND + c], f[R_SIG + c]
+        l, sig = I[(I_CAND + c) * LANES + m], F[(R_SIG + c) * LANES + m]
         if sig < 0.0 and -sig >= report_gap:
-            i[I_CAND + NM + c] = i[I_MODE + l]  # not now
+            I[(I_CAND + NM + c) * LANES + m] = I[(I_MODE + l) * LANES + m]  # not now
         elif sig < 0.0:
-            if not i[I_EARLY]:
-                i[I_EARLY] = 1
+            if not I[I_EARLY * LANES + m]:
+                I[I_EARLY * LANES + m] = 1
                 for q in range(2 * NBOD):  # W_U, W_V into W_EARLY_U, W_EARLY_V
-                    f[R_W + W_EARLY_U * NBOD + q] = f[R_W + W_U * NBOD + q]
-            p = i[I_PENDING]
-            i[I_PENDING + 1 + p], i[I_PENDING + 1 + NM + p] = l, i[I_MODE + l]
-            i[I_PENDING] = p + 1
-            _kick(f, l, i[I_MODE + l], i[I_CAND + NM + c], f[kap + l], f[kd + l], f[R_MX + XD1 * NC + l],
-                  f[R_MX + XDD1 * NC + l], sig)
-            i[I_COUNT + C_KICKS] += 1
+                    F[(R_W + W_EARLY_U * NBOD + q) * LANES + m] = F[(R_W + W_U * NBOD + q) * LANES + m]
+            p = I[I_PENDING * LANES + m]
+            I[(I_PENDING + 1 + p) * LANES + m], I[(I_PENDING + 1 + NM + p) * LANES + m] = l, I[(I_MODE + l) * LANES + m]
+            I[I_PENDING * LANES + m] = p + 1
+            _kick(F, I, m, c, sig)
+            I[(I_COUNT + C_KICKS) * LANES + m] += 1
     for c in range(n_cand):
-        l = i[I_CAND + c]
-        _set_mode(f, i, l, i[I_CAND + NM + c])
+        l = I[(I_CAND + c) * LANES + m]
+        _set_mode(F, I, m, l, I[(I_CAND + NM + c) * LANES + m])
         _fill_frozen_mesh(F, m, START, l)
 
 
@@ -590,26 +601,25 @@ def _switch_at_end(F, I, m, hs, splits, max_splits):
 def _decide(F, I, m, max_splits):
     """After lane m's trial (kernel._located_step's end): accept it, redo it shorter up to a located contact
     change (state S_REDO), or switch a graze at the start in place; R_ACCEPT set for the accept pass."""
-    f, i = F[m::LANES], I[m::LANES]
-    hs = f[R_HS]
-    i[I_COUNT + C_TRIALS] += 1
-    i[I_NCAND] = 0
+    hs = F[R_HS * LANES + m]
+    I[(I_COUNT + C_TRIALS) * LANES + m] += 1
+    I[I_NCAND * LANES + m] = 0
     outcome = O_ACCEPT
-    splits = i[I_SPLITS]
+    splits = I[I_SPLITS * LANES + m]
     if splits < max_splits:
         frac, which = _changes_at_end(F, I, m, hs)
         if which >= 0:
-            i[I_SPLITS] = splits + 1
-            i[I_COUNT + C_CROSSINGS] += 1
+            I[I_SPLITS * LANES + m] = splits + 1
+            I[(I_COUNT + C_CROSSINGS) * LANES + m] += 1
             if frac * hs <= 1e-12 * (1.0 + hs):  # the crossing is at the start: switch in place
                 outcome = O_GRAZE
-                i[I_GRAZE] = which
+                I[I_GRAZE * LANES + m] = which
             else:
                 outcome = O_NONE
-                f[R_HS] = frac * hs
-                i[I_STATE] = S_REDO
-    i[I_OUTCOME] = outcome
-    f[R_ACCEPT] = 1.0 if outcome == O_ACCEPT else 0.0
+                F[R_HS * LANES + m] = frac * hs
+                I[I_STATE * LANES + m] = S_REDO
+    I[I_OUTCOME * LANES + m] = outcome
+    F[R_ACCEPT * LANES + m] = 1.0 if outcome == O_ACCEPT else 0.0
 
 
 @_jit
@@ -625,63 +635,61 @@ def _report(F, m, early, x, xd):
 @_inline
 def _event(F, I, m, out):
     """Lane m at a stage-1 phase of exactly 2 pi k: record its Poincare event (kernel._poincare_event)."""
-    f, i = F[m::LANES], I[m::LANES]
     ev_tau, ev_x, ev_xd = out[6], out[7], out[8]
-    i[I_PRE_OK] = 0
-    f[R_PHASE] = 0.0  # exactly 2 pi k: the section does not drift
-    i[I_TURNS] += 1
-    f[R_CS + C0 * NST] = 1.0
-    f[R_CS + S0 * NST] = 0.0
+    I[I_PRE_OK * LANES + m] = 0
+    F[R_PHASE * LANES + m] = 0.0  # exactly 2 pi k: the section does not drift
+    I[I_TURNS * LANES + m] += 1
+    F[(R_CS + C0 * NST) * LANES + m] = 1.0
+    F[(R_CS + S0 * NST) * LANES + m] = 0.0
     _start_excitation(F, I, m)
-    n_ev, lane = i[I_NEV], i[I_LANE]
+    n_ev, lane = I[I_NEV * LANES + m], I[I_LANE * LANES + m]
     if n_ev >= ev_tau.shape[1]:
-        i[I_STATUS] = STATUS_EVENT_OVERFLOW
+        I[I_STATUS * LANES + m] = STATUS_EVENT_OVERFLOW
         return
-    ev_tau[lane, n_ev] = f[R_TAU]
-    _report(F, m, i[I_EARLY], ev_x[lane, n_ev], ev_xd[lane, n_ev])
-    i[I_NEV] = n_ev + 1
+    ev_tau[lane, n_ev] = F[R_TAU * LANES + m]
+    _report(F, m, I[I_EARLY * LANES + m], ev_x[lane, n_ev], ev_xd[lane, n_ev])
+    I[I_NEV * LANES + m] = n_ev + 1
 
 
 @_inline
 def _end_sample(F, I, m, n_samples, divergence_limit, out):
     """Lane m at the end of a sample interval (kernel._integrate_sample's end and _write_sample): wrap the
     phases, resynchronise, write the sample. False where the lane stops: its samples done, or diverged."""
-    f, i = F[m::LANES], I[m::LANES]
     out_tau, out_x, out_xd, out_phase, out_cs, out_turns = out[0], out[1], out[2], out[3], out[4], out[5]
-    si = i[I_SAMPLE] + 1
-    i[I_SAMPLE] = si
-    f[R_TAU] = si * f[R_DTAU]
+    si = I[I_SAMPLE * LANES + m] + 1
+    I[I_SAMPLE * LANES + m] = si
+    F[R_TAU * LANES + m] = si * F[R_DTAU * LANES + m]
     for n in range(NST):
-        if f[R_PHASE + n] >= TWO_PI:
-            whole = math.floor(f[R_PHASE + n] / TWO_PI)
-            f[R_PHASE + n] -= TWO_PI * whole
-            i[I_TURNS + n] += int(whole)
+        if F[(R_PHASE + n) * LANES + m] >= TWO_PI:
+            whole = math.floor(F[(R_PHASE + n) * LANES + m] / TWO_PI)
+            F[(R_PHASE + n) * LANES + m] -= TWO_PI * whole
+            I[(I_TURNS + n) * LANES + m] += int(whole)
     if si & (RESYNC_SAMPLES - 1) == 0:  # by sample index: call splits do not matter
-        i[I_PRE_OK] = 0
+        I[I_PRE_OK * LANES + m] = 0
         for n in range(NST):
-            f[R_CS + C0 * NST + n] = math.cos(f[R_PHASE + n])
-            f[R_CS + S0 * NST + n] = math.sin(f[R_PHASE + n])
+            F[(R_CS + C0 * NST + n) * LANES + m] = math.cos(F[(R_PHASE + n) * LANES + m])
+            F[(R_CS + S0 * NST + n) * LANES + m] = math.sin(F[(R_PHASE + n) * LANES + m])
         _start_excitation(F, I, m)
-    k, lane = i[I_K], i[I_LANE]
-    out_tau[lane, k] = f[R_TAU]
+    k, lane = I[I_K * LANES + m], I[I_LANE * LANES + m]
+    out_tau[lane, k] = F[R_TAU * LANES + m]
     for n in range(NST):
-        out_phase[lane, k, n] = f[R_PHASE + n]
-        out_cs[0, lane, k, n] = f[R_CS + C0 * NST + n]
-        out_cs[1, lane, k, n] = f[R_CS + S0 * NST + n]
-        out_turns[lane, k, n] = i[I_TURNS + n]
+        out_phase[lane, k, n] = F[(R_PHASE + n) * LANES + m]
+        out_cs[0, lane, k, n] = F[(R_CS + C0 * NST + n) * LANES + m]
+        out_cs[1, lane, k, n] = F[(R_CS + S0 * NST + n) * LANES + m]
+        out_turns[lane, k, n] = I[(I_TURNS + n) * LANES + m]
     x, xd = out_x[lane, k], out_xd[lane, k]
-    _report(F, m, i[I_EARLY], x, xd)
-    i[I_K] = k + 1
-    i[I_DONE] = k + 1
+    _report(F, m, I[I_EARLY * LANES + m], x, xd)
+    I[I_K * LANES + m] = k + 1
+    I[I_DONE * LANES + m] = k + 1
     for l in range(NC):
         if not (abs(x[l]) <= divergence_limit and abs(xd[l]) <= divergence_limit):
-            i[I_STATUS] = STATUS_DIVERGED
-            i[I_STATE] = S_DIVERGED
+            I[I_STATUS * LANES + m] = STATUS_DIVERGED
+            I[I_STATE * LANES + m] = S_DIVERGED
             return False
     if k + 1 == n_samples:
-        i[I_STATE] = S_READY
+        I[I_STATE * LANES + m] = S_READY
         return False
-    i[I_J] = 0
+    I[I_J * LANES + m] = 0
     return True
 
 
@@ -699,39 +707,38 @@ def _reach_target(F, I, m, out):
 def _seek(F, I, m, at, n_samples, sub_steps, divergence_limit, out):
     """Lane m's control from `at` (kernel._integrate_sample and the top of _integrate_to) until it needs a
     trial step from a new start (state S_START) or stops (its samples done, or diverged)."""
-    f, i = F[m::LANES], I[m::LANES]
     while True:
         if at == AT_TARGET:
-            j = i[I_J]
+            j = I[I_J * LANES + m]
             if j >= sub_steps:
                 if not _end_sample(F, I, m, n_samples, divergence_limit, out):
                     return
                 continue
-            h_nom, dtau, si = f[R_HNOM], f[R_DTAU], i[I_SAMPLE]
+            h_nom, dtau, si = F[R_HNOM * LANES + m], F[R_DTAU * LANES + m], I[I_SAMPLE * LANES + m]
             base = si * dtau  # rounded before the sum, as in the kernel (where it is computed once per sample)
             target = _mul_add(float(j + 1), h_nom, base) if j + 1 < sub_steps else (si + 1) * dtau
-            t_ev = f[R_TAU] + (TWO_PI - f[R_PHASE]) / f[R_OMEGA]
+            t_ev = F[R_TAU * LANES + m] + (TWO_PI - F[R_PHASE * LANES + m]) / F[R_OMEGA * LANES + m]
             is_event = t_ev <= target
-            i[I_EVENT] = is_event
-            f[R_TARGET] = t_ev if is_event else target
-            i[I_SPLITS] = 0
+            I[I_EVENT * LANES + m] = is_event
+            F[R_TARGET * LANES + m] = t_ev if is_event else target
+            I[I_SPLITS * LANES + m] = 0
             at = AT_ITER
-        target = f[R_TARGET]
-        h = target - f[R_TAU]
+        target = F[R_TARGET * LANES + m]
+        h = target - F[R_TAU * LANES + m]
         if h <= 1e-13 * (1.0 + abs(target)):
             _reach_target(F, I, m, out)
             at = AT_TARGET
             continue
-        h_nom = f[R_HNOM]
+        h_nom = F[R_HNOM * LANES + m]
         if abs(h - h_nom) <= 1e-12 * h_nom:  # the nominal step, up to round-off in target
             h = h_nom
-        f[R_H] = h
-        i[I_EARLY] = 0
-        i[I_PENDING] = 0
-        if not i[I_PRE_OK]:
+        F[R_H * LANES + m] = h
+        I[I_EARLY * LANES + m] = 0
+        I[I_PENDING * LANES + m] = 0
+        if not I[I_PRE_OK * LANES + m]:
             _fill_frozen(F, m, m + 1, START)
-        i[I_PRE_OK] = 0
-        i[I_STATE] = S_START
+        I[I_PRE_OK * LANES + m] = 0
+        I[I_STATE * LANES + m] = S_START
         return
 
 
@@ -740,24 +747,24 @@ def _finish(F, I, m, config, n_samples, out):
     """Lane m after the accept pass: an accepted step's switches and kicks, or a graze switched in place;
     then on to its next trial."""
     sub_steps, max_splits, divergence_limit = config
-    f, i = F[m::LANES], I[m::LANES]
     at = AT_ITER
-    if i[I_OUTCOME] == O_ACCEPT:
-        hs = f[R_HS]
-        i[I_COUNT + C_STEPS] += 1
+    if I[I_OUTCOME * LANES + m] == O_ACCEPT:
+        hs = F[R_HS * LANES + m]
+        I[(I_COUNT + C_STEPS) * LANES + m] += 1
         for n in range(NST):
-            f[R_PHASE + n] += f[R_OMEGA + n] * hs
-        i[I_PRE_OK] = 1
-        _switch_at_end(F, I, m, hs, i[I_SPLITS], max_splits)
-        if hs == f[R_H]:
+            F[(R_PHASE + n) * LANES + m] += F[(R_OMEGA + n) * LANES + m] * hs
+        I[I_PRE_OK * LANES + m] = 1
+        _switch_at_end(F, I, m, hs, I[I_SPLITS * LANES + m], max_splits)
+        if hs == F[R_H * LANES + m]:
             _reach_target(F, I, m, out)
             at = AT_TARGET
         else:
-            f[R_TAU] += hs
+            F[R_TAU * LANES + m] += hs
     else:
-        i[I_COUNT + C_GRAZES] += 1
-        l = i[I_GRAZE]
-        _set_mode(f, i, l, 0 if i[I_MODE + l] != 0 else _region(f[R_MX + X1 * NC + l], f[R_B]))
+        I[(I_COUNT + C_GRAZES) * LANES + m] += 1
+        l = I[I_GRAZE * LANES + m]
+        region = _region(F[(R_MX + X1 * NC + l) * LANES + m], F[R_B * LANES + m])
+        _set_mode(F, I, m, l, 0 if I[(I_MODE + l) * LANES + m] != 0 else region)
     _seek(F, I, m, at, n_samples, sub_steps, divergence_limit, out)
 
 
@@ -765,31 +772,30 @@ def _finish(F, I, m, config, n_samples, out):
 def _begin(F, I, m, config, n_samples, out):
     """Lane m at the start of a call (kernel._begin_call), then on to its first trial."""
     sub_steps, _, divergence_limit = config
-    f, i = F[m::LANES], I[m::LANES]
-    i[I_DONE] = 0
-    i[I_NEV] = 0
-    i[I_STATUS] = STATUS_OK
-    if i[I_STATE] >= S_DIVERGED:
+    I[I_DONE * LANES + m] = 0
+    I[I_NEV * LANES + m] = 0
+    I[I_STATUS * LANES + m] = STATUS_OK
+    if I[I_STATE * LANES + m] >= S_DIVERGED:
         return
-    h_nom = f[R_DTAU] / sub_steps
-    f[R_HNOM] = h_nom
+    h_nom = F[R_DTAU * LANES + m] / sub_steps
+    F[R_HNOM * LANES + m] = h_nom
     for n in range(NST):
-        f[R_CS + ROT_C * NST + n] = math.cos(0.5 * f[R_OMEGA + n] * h_nom)
-        f[R_CS + ROT_S * NST + n] = math.sin(0.5 * f[R_OMEGA + n] * h_nom)
-    i[I_FAULTY] = 0
+        F[(R_CS + ROT_C * NST + n) * LANES + m] = math.cos(0.5 * F[(R_OMEGA + n) * LANES + m] * h_nom)
+        F[(R_CS + ROT_S * NST + n) * LANES + m] = math.sin(0.5 * F[(R_OMEGA + n) * LANES + m] * h_nom)
+    I[I_FAULTY * LANES + m] = 0
     for l in range(NM):
-        if f[R_FAULT + F_PERIOD * NM + l] != 0.0:
-            i[I_FAULTY] = 1
-    i[I_PRE_OK] = 0
-    i[I_EARLY] = 0
-    i[I_NCAND] = 0
-    i[I_K] = 0
-    if i[I_EX_VALID] == 0:  # otherwise the start's excitation is the last call's end
+        if F[(R_FAULT + F_PERIOD * NM + l) * LANES + m] != 0.0:
+            I[I_FAULTY * LANES + m] = 1
+    I[I_PRE_OK * LANES + m] = 0
+    I[I_EARLY * LANES + m] = 0
+    I[I_NCAND * LANES + m] = 0
+    I[I_K * LANES + m] = 0
+    if I[I_EX_VALID * LANES + m] == 0:  # otherwise the start's excitation is the last call's end
         _start_excitation(F, I, m)
-        i[I_EX_VALID] = 1
-    i[I_STATE] = S_READY
+        I[I_EX_VALID * LANES + m] = 1
+    I[I_STATE * LANES + m] = S_READY
     if n_samples > 0:
-        i[I_J] = 0
+        I[I_J * LANES + m] = 0
         _seek(F, I, m, AT_TARGET, n_samples, sub_steps, divergence_limit, out)
 
 
