@@ -478,7 +478,8 @@ def _predict(F, I, m):
 
 
 
-@_jit
+# inlined, as _switch_at_end: called per lane per round, as calls of their own the batch ran 1.15x slower
+@_inline
 def _changes_at_end(F, I, m, hs):
     """kernel._changes_at_end for lane m: the changes to switch at the trial's end (I_CAND, R_SIG, I_NCAND)
     and the earliest one to locate instead, as (fraction of the step, mesh), mesh -1 if none."""
@@ -560,7 +561,7 @@ def _report_gap(F, I, m, hs):
     return min(next_sample - t_end, gap_ev)
 
 
-@_jit
+@_inline
 def _switch_at_end(F, I, m, hs, splits, max_splits):
     """kernel._switch_at_end for lane m, after its step was accepted: switch the changes found at its end,
     with the correcting kicks; early ones kept as pending, the state before them in W_EARLY_U, W_EARLY_V."""
