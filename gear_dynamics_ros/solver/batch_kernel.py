@@ -23,8 +23,8 @@ reads its rows the same way, ``F[row * LANES + m]``, not through a strided view 
 constant distances from one base the compiler keeps values in registers across stores; through a view of
 run-time stride it reloads them (the whole batch ran 1.25x slower). Rows: see the R_ (float) and I_
 (integer) constants; a lane's excitation row holds the kernel's quantities E..KD in the kernel's order,
-and the model tables are the stepper's (mesh, omega, minv, acc0, shaft, fault, kick_dir, kick_damp; mesh and fault column
-by column, kick_dir and kick_damp mesh by mesh).
+and the model tables are the stepper's (mesh, omega, minv, acc0, shaft, fault, kick_dir, kick_damp;
+mesh and fault column by column, kick_dir and kick_damp mesh by mesh).
 
 How the batch handles steps cut at different times. Every lane runs its own state machine; the lanes
 of a group advance together in rounds. In a round, every lane that needs a trial step (state S_START: a
@@ -574,7 +574,6 @@ def _switch_at_end(F, I, m, hs, splits, max_splits):
     n_cand = I[I_NCAND * LANES + m]
     for c in range(n_cand):
         if F[(R_SIG + c) * LANES + m] >= 0.0:
-            l = I[(I_CAND + c) * LANES + m]
             _kick(F, I, m, c, F[(R_SIG + c) * LANES + m])
             I[(I_COUNT + C_KICKS) * LANES + m] += 1
     report_gap = _report_gap(F, I, m, hs) if n_cand > 0 else 0.0
