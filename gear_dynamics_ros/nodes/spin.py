@@ -48,6 +48,8 @@ STUCK_STATUS = 124
 BACKSTOP_S = 1.0
 #: how often the watchdog looks at the clock (s)
 WATCH_PERIOD_S = 0.1
+#: the signal that prints every thread's Python stack to stderr, the node going on (for one that seems stuck)
+STACKS_SIGNAL = signal.SIGUSR1
 
 
 def release_handles(executor: Executor) -> None:
@@ -160,8 +162,11 @@ def run_until_signal(make_node: Callable[..., Node], node_name: str, args: list[
     process ends with one line naming the step and status STUCK_STATUS (1 where the main thread
     held the interpreter). A node stuck before close() still gets its recording closed. This is
     a process's main: after a signal the watchdog stays armed until the process exits.
+
+    STACKS_SIGNAL (SIGUSR1) prints every thread's stack to stderr at any time, the node going on.
     """
     stop: dict[str, int | None] = {"signal": None}
+    _print_stacks_on(STACKS_SIGNAL)
     closer = _Closer()
     watchdog = StopWatchdog(node_name, closer.close)
 
@@ -193,6 +198,16 @@ def run_until_signal(make_node: Callable[..., Node], node_name: str, args: list[
             gc.freeze()
             watchdog.step("exiting the process", STEP_LIMIT_S)
     return status
+
+
+def _print_stacks_on(signum: int) -> None:
+    """faulthandler answers signum with every thread's stack: its handler is native, so it answers also while
+    the main thread is held in native code (a middleware call that does not return), where a Python handler,
+    and so SIGINT, waits."""
+    try:
+        faulthandler.register(signum, file=sys.__stderr__, all_threads=True)
+    except (AttributeError, ValueError, OSError, RuntimeError):
+        pass  # no usable stderr: nothing to print to
 
 
 def _spin(make_node: Callable[..., Node], make_executor: Callable[[], Executor], args: list[str] | None,

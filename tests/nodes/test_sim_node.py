@@ -285,6 +285,19 @@ def test_signal_ends_cleanly(launch, sig):
     assert "Traceback" not in stderr, stderr
 
 
+def test_sigusr1_prints_the_stacks_and_the_node_goes_on(launch):
+    sim, probe = launch()
+    probe.wait_matched(sim, ("samples",))
+    probe.spin_until(lambda: len(probe.samples) > 5, 30, "samples", sim)
+    sim.proc.send_signal(signal.SIGUSR1)
+    before = len(probe.samples)
+    probe.spin_until(lambda: len(probe.samples) > before + 50, 30, "samples after SIGUSR1", sim)
+    stderr = sim.stderr()
+    assert "most recent call first" in stderr and "sim_node.py" in stderr and "in run_until_signal" in stderr, stderr
+    assert "Traceback" not in stderr
+    assert sim.stop() == 0
+
+
 def test_backlog_is_reported_and_dropped(launch):
     """With 66 RK4 steps per sample (max_step 0.01) no machine keeps up: WARN, backlog dropped, stream contiguous."""
     sim, probe = launch("-p", "max_step:=0.01", "-p", "max_backlog:=0.1")
