@@ -69,11 +69,26 @@ class SimProcess:
     def stderr(self) -> str:
         return self.stderr_path.read_text(errors="replace")
 
+    def stacks(self) -> str:
+        """Ask the node for every thread's stack (SIGUSR1, answered also while it is held in native code); the
+        tail of its stderr after it."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGUSR1)
+            time.sleep(1.0)
+        return self.stderr()[-6000:]
+
     def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
-        """Send sig and wait for the exit status."""
+        """Send sig and wait for the exit status; a node still there after timeout is asked for its stacks,
+        killed, and fails the test with them."""
         if self.alive():
             self.proc.send_signal(sig)
-        return self.proc.wait(timeout=timeout)
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            tail = self.stacks()
+            self.kill()
+            raise AssertionError(f"the node did not exit within {timeout:.0f} s of {signal.Signals(sig).name}; "
+                                 f"its stacks and stderr:\n{tail}") from None
 
     def kill(self) -> None:
         if self.alive():
@@ -150,7 +165,8 @@ class Probe:
                 raise AssertionError(f"sim_node exited ({sim.proc.returncode}) while waiting for {what}:\n"
                                      f"{sim.stderr()[-3000:]}")
             if time.monotonic() > deadline:
-                raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+                where = f"; sim_node's stacks and stderr:\n{sim.stacks()}" if sim is not None else ""
+                raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}{where}")
             self.executor.spin_once(timeout_sec=0.02)
 
     def drain(self, quiet_s: float = 0.5, timeout: float = 10.0) -> None:
@@ -270,7 +286,9 @@ class AnalysisProbe(Probe):
                     raise AssertionError(f"{proc.stderr_path.stem} exited ({proc.proc.returncode}) while waiting "
                                          f"for {what}:\n{proc.stderr()[-3000:]}")
             if time.monotonic() > deadline:
-                raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+                where = "".join(f"\n{proc.stderr_path.stem}'s stacks and stderr:\n{proc.stacks()}"
+                                for proc in self.procs)
+                raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}{where}")
             self.executor.spin_once(timeout_sec=0.02)
 
     def verdict(self, after: int = 0, timeout: float = 30.0, where=lambda m: True) -> dict[str, Any]:
