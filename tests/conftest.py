@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from tests.support import PAPER, PROFILE, AnalysisProbe, AnalysisProcess, Probe, SimProcess, clean_up, plain_env
+from tests.support import DDS_SETTINGS, PAPER, AnalysisProbe, AnalysisProcess, Probe, SimProcess, clean_up, plain_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -23,9 +23,7 @@ def ros_env(tmp_path, monkeypatch) -> dict[str, Any]:
     logs = tmp_path / "ros_log"
     logs.mkdir()
     settings = {
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-        "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE),
-        "FASTDDS_DEFAULT_PROFILES_FILE": str(PROFILE),
+        **DDS_SETTINGS,
         "ROS_LOG_DIR": str(logs),
         "RCUTILS_COLORIZED_OUTPUT": "0",
     }
@@ -65,7 +63,8 @@ def make_inprocess(tmp_path, monkeypatch):
     from rclpy.parameter import Parameter
 
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    for key, value in DDS_SETTINGS.items():
+        monkeypatch.setenv(key, value)
     context = Context()
     rclpy.init(context=context, domain_id=random.randint(1, 200))
     made = []

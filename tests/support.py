@@ -23,8 +23,6 @@ from typing import Any
 
 import numpy as np
 
-from gear_dynamics_ros.nodes.live import discovery_profile
-
 #: a log time (ns) the recording tests start at
 T0 = 1_700_000_000_000_000_000
 #: the paper preset's sample rate (Hz), for the synthetic streams below
@@ -46,7 +44,15 @@ PAPER_CHANNELS = [
 ]
 
 
-PROFILE = discovery_profile()
+#: the suite's Fast DDS profile: UDP on the loopback interface only, no shared memory (why: in the file)
+PROFILE = Path(__file__).resolve().parent / "fastdds_loopback_udp.xml"
+#: the DDS settings of every node a test starts: its profile, which confines discovery and data to 127.0.0.1
+#: (LOCALHOST would have rmw_fastrtps add shared memory over it)
+DDS_SETTINGS = {
+    "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+    "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE),
+    "FASTDDS_DEFAULT_PROFILES_FILE": str(PROFILE),
+}
 
 
 #: discovery between two processes takes 0.2 - 3 s here; leave ample room on a loaded machine

@@ -7,6 +7,8 @@ import random
 import numpy as np
 import pytest
 
+from tests.support import DDS_SETTINGS
+
 pytestmark = pytest.mark.ros
 
 
@@ -106,7 +108,8 @@ def node(tmp_path, monkeypatch):
     from gear_dynamics_ros.nodes.sim_node import SimNode
 
     monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    for key, value in DDS_SETTINGS.items():
+        monkeypatch.setenv(key, value)
     context = Context()
     rclpy.init(context=context, domain_id=random.randint(1, 200))
     n = SimNode(context=context)
