@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.ros
+from gear_dynamics_ros.nodes.live import discovery_profile
+from tests.support import PROFILE
 
 SHM = Path("/dev/shm")
 
@@ -16,6 +18,19 @@ def fast_dds_files() -> set[str]:
     return {name for name in os.listdir(SHM) if name.startswith("fastrtps_")} if SHM.is_dir() else set()
 
 
+def discovery_config(path: Path) -> str:
+    found = ET.parse(path).getroot().findall(".//{*}discovery_config")
+    assert len(found) == 1, path
+    return ET.canonicalize(ET.tostring(found[0]), strip_text=True)
+
+
+def test_the_suite_profile_keeps_the_shipped_discovery_settings():
+    """The suite's profile copies config/fastdds_fast_discovery.xml's announcements (Fast DDS 2.x profiles do not
+    include one another): the copy must not drift from what users run."""
+    assert discovery_config(PROFILE) == discovery_config(discovery_profile())
+
+
+@pytest.mark.ros
 @pytest.mark.skipif(not SHM.is_dir(), reason="no /dev/shm")
 def test_a_node_and_a_probe_exchange_samples_without_shared_memory(launch):
     before = fast_dds_files()
