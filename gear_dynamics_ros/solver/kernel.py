@@ -70,6 +70,7 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 #: planets per stage of the train this module is compiled for (structures.py rewrites this line)
 PLANETS = (3, 4)
@@ -114,6 +115,9 @@ NUM_FLAGS = 8
 RESYNC_SAMPLES = 64
 assert RESYNC_SAMPLES & (RESYNC_SAMPLES - 1) == 0
 
+# meshes per bit mask of meshes near their bounds (_reach_mask): an int64 holds 63 besides the sign
+MASK_BITS = 63
+
 # counter slots
 C_STEPS, C_TRIALS, C_CROSSINGS, C_GRAZES, C_KICKS = range(5)
 STATUS_OK, STATUS_DIVERGED, STATUS_EVENT_OVERFLOW = 0, 1, 2
@@ -130,6 +134,11 @@ _jit = nb.njit(_nrt=False, **_FLAGS)
 _inline = nb.njit(_nrt=False, inline="always", **_FLAGS)
 # the two helpers for the stepper allocate their scratch arrays
 _jit_alloc = nb.njit(**_FLAGS)
+
+if nb.config.DISABLE_JIT:  # plain Python (debugging): numba's intrinsic has no Python body
+
+    def trailing_zeros(mask):
+        return (mask & -mask).bit_length() - 1
 
 
 def _outlined(fn):
@@ -488,6 +497,13 @@ def _gap(x, m, b):
 
 
 @_inline
+def _within(x, m, b, reach):
+    """_gap(x, m, b) <= reach, rounded alike, without a branch: each mode's test is evaluated and the
+    mesh's kept by bit logic (-1.0 x is -x exactly), so that a loop over meshes or lanes vectorises."""
+    return ((m == 0) & (b - abs(x) <= reach)) | ((m > 0) & (x - b <= reach)) | ((m < 0) & (-x - b <= reach))
+
+
+@_inline
 def _exit(x, xd, m, b, window):
     """Contact change of one mesh at the end of a step: (new mode, sigma).
 
@@ -592,15 +608,42 @@ _crossing_outlined = _outlined(_crossing)
 
 
 @_inline
+def _reach_mask(mx, mode, b, h, first):
+    """Bit i set where mesh first + i (of the MASK_BITS from first) may reach its bound within a step h:
+    _predicted_step's cheap bound, for all those meshes without a branch per mesh. Whether a mesh nears
+    its bound is data the branch predictor cannot learn; the branch per mesh cost more than the test
+    (bench_rk4_floor: 552 against 521 ns per step)."""
+    near = 0
+    for l in range(first, min(first + MASK_BITS, NM)):
+        reach = (abs(mx[XD0, l]) + 0.5 * abs(mx[XDD0, l]) * h) * h
+        near |= int(_within(mx[X0, l], mode[l], b, reach)) << (l - first)
+    return near
+
+
+@_inline
+def _window_mask(mx, mode, b, window, first):
+    """Bit i set where mesh first + i ends a step within the switch window of its bound (_gap <= |xd|
+    window), as _reach_mask."""
+    near = 0
+    for l in range(first, min(first + MASK_BITS, NM)):
+        near |= int(_within(mx[X1, l], mode[l], b, abs(mx[XD1, l]) * window)) << (l - first)
+    return near
+
+
+@_inline
 def _predicted_step(h, h_nom, b, window, mode, mx):
     """The step to take from here: h, or shorter where the quadratic Taylor prediction of a mesh leaves
     its contact mode first (a change within the window of the end is switched there instead)."""
     hs = h
-    for l in range(NM):
-        x0, xd0, xdd0 = mx[X0, l], mx[XD0, l], mx[XDD0, l]
-        # most meshes cannot reach a bound within the step: a cheap bound first
-        if _gap(x0, mode[l], b) <= (abs(xd0) + 0.5 * abs(xdd0) * hs) * hs:
-            hs = _predicted_exit(x0, xd0, xdd0, mode[l], b, hs)
+    for first in range(0, NM, MASK_BITS):
+        near = _reach_mask(mx, mode, b, h, first)
+        while near:  # the meshes in the mask, in order
+            l = first + trailing_zeros(near)
+            near &= near - 1
+            x0, xd0, xdd0 = mx[X0, l], mx[XD0, l], mx[XDD0, l]
+            # the bound again for the step as cut so far (the mask's, for the whole step, holds for more)
+            if _gap(x0, mode[l], b) <= (abs(xd0) + 0.5 * abs(xdd0) * hs) * hs:
+                hs = _predicted_exit(x0, xd0, xdd0, mode[l], b, hs)
     if h - hs <= window:
         hs = h
     return max(hs, 1e-9 * h_nom)
@@ -615,9 +658,12 @@ def _changes_at_end(hs, state, model, config, work, pe):
     _, _, _, b, window, _, _ = config
     ex, _, w, mx, _, cand, cand_sig, flags = work
     frac, which, n_cand = 1.0, -1, 0
-    for l in range(NM):
-        x1, xd1 = mx[X1, l], mx[XD1, l]
-        if _gap(x1, mode[l], b) <= abs(xd1) * window:
+    for first in range(0, NM, MASK_BITS):
+        near = _window_mask(mx, mode, b, window, first)
+        while near:
+            l = first + trailing_zeros(near)
+            near &= near - 1
+            x1, xd1 = mx[X1, l], mx[XD1, l]
             nmode, sig = _exit(x1, xd1, mode[l], b, window)
             if nmode == 2:
                 f, _ = _crossing_outlined(mx[X0, l], mx[XD0, l], x1, xd1, hs, mode[l], _region(x1, b), b, 0.0)
