@@ -64,7 +64,8 @@ def to_markdown(output: str) -> str:
 
 def block(name: str, output: str, command: str, when: datetime.date) -> str:
     commit = git("rev-parse", "--short", "HEAD") or "unknown commit"
-    dirty = git("status", "--porcelain", "--", "gear_dynamics_ros", "bench", "config")
+    # this file's own output is not a change to what was measured: several benchmarks are updated in a row
+    dirty = git("status", "--porcelain", "--", "gear_dynamics_ros", "bench", "config", ":!bench/README.md")
     note = " plus uncommitted changes" if dirty else ""
     head = (f"Measured {when.isoformat()} at commit {commit}{note}, {processor()}, {os.cpu_count()} cores, "
             f"with `{command}`:")
