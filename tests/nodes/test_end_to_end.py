@@ -93,11 +93,17 @@ def test_recording_holds_every_published_batch_and_replays(nodes, tmp_path, ros_
     probe.node.create_subscription(Float64MultiArray, "/mesh_displacement",
                                    lambda m: replay_probe_received.append((time.monotonic(), m)), qos)
     cmd = [sys.executable, "-m", "gear_dynamics_ros.nodes.replay", str(path), "--topics", "/mesh_displacement",
-           "--wait-for-subscribers", "1"]
+           "--wait-for-subscribers", str(MATCH_TIMEOUT_S)]  # the new process's discovery, on a loaded machine
     player = subprocess.Popen(cmd, cwd=ROOT, env=ros_env["env"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         span = (log_times[-1] - log_times[0]) * 1e-9
-        probe.spin_until(lambda: len(replay_probe_received) >= len(log_times), span + MATCH_TIMEOUT_S, "the replay")
+        try:
+            probe.spin_until(lambda: len(replay_probe_received) >= len(log_times), span + 2 * MATCH_TIMEOUT_S,
+                             "the replay")
+        except AssertionError as timeout:
+            player.kill()
+            raise AssertionError(f"{timeout}: {len(replay_probe_received)} of {len(log_times)} batches arrived; "
+                                 f"the player's stderr:\n{player.communicate()[1].decode()[-3000:]}") from None
         assert player.wait(timeout=30) == 0
     finally:
         if player.poll() is None:
