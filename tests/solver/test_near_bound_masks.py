@@ -1,9 +1,9 @@
 """The kernel's branch-free tests of which meshes are near their bounds give what the branching test gives.
 
 The located step asks, for every mesh, whether it may reach its bound within the step (the prediction) and
-whether it ends the step within the switch window (the contact changes). The kernel and the batch kernel
-answer both for all meshes at once, as bit masks; the branching form below is MODEL.md's distance from the
-bound, written out in numpy.
+whether it ends the step within the switch window (the contact changes). The kernel answers both for all
+meshes at once, as bit masks; the branching form below is MODEL.md's distance from the bound, written out
+in numpy.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ def _gap_numpy(x, mode, b):
 
 
 def _states(seed: int, count: int):
-    """Mesh states around the bounds: exactly on them, just inside and outside, far off, and non-finite."""
+    """Mesh states around the bounds: exactly on them, just inside and outside, and far off (non-finite values
+    are test_within_is_the_gap_test_at_and_around_the_bound's)."""
     rng = np.random.default_rng(seed)
     b = 1.0
     for _ in range(count):
