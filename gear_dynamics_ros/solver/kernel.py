@@ -608,15 +608,20 @@ _crossing_outlined = _outlined(_crossing)
 
 
 @_inline
+def _reach(xd, xdd, h):
+    """How far a mesh may move within a step h, a cheap bound: (|xd| + |xdd| h / 2) h."""
+    return (abs(xd) + 0.5 * abs(xdd) * h) * h
+
+
+@_inline
 def _reach_mask(mx, mode, b, h, first):
     """Bit i set where mesh first + i (of the MASK_BITS from first) may reach its bound within a step h:
     _predicted_step's cheap bound, for all those meshes without a branch per mesh. Whether a mesh nears
     its bound is data the branch predictor cannot learn; the branch per mesh cost more than the test
-    (bench_rk4_floor: 552 against 521 ns per step)."""
+    (bench_rk4_floor: 552 against 509 ns per step)."""
     near = 0
     for l in range(first, min(first + MASK_BITS, NM)):
-        reach = (abs(mx[XD0, l]) + 0.5 * abs(mx[XDD0, l]) * h) * h
-        near |= int(_within(mx[X0, l], mode[l], b, reach)) << (l - first)
+        near |= int(_within(mx[X0, l], mode[l], b, _reach(mx[XD0, l], mx[XDD0, l], h))) << (l - first)
     return near
 
 
@@ -642,7 +647,7 @@ def _predicted_step(h, h_nom, b, window, mode, mx):
             near &= near - 1
             x0, xd0, xdd0 = mx[X0, l], mx[XD0, l], mx[XDD0, l]
             # the bound again for the step as cut so far (the mask's, for the whole step, holds for more)
-            if _gap(x0, mode[l], b) <= (abs(xd0) + 0.5 * abs(xdd0) * hs) * hs:
+            if _gap(x0, mode[l], b) <= _reach(xd0, xdd0, hs):
                 hs = _predicted_exit(x0, xd0, xdd0, mode[l], b, hs)
     if h - hs <= window:
         hs = h
