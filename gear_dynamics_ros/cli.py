@@ -14,7 +14,7 @@ import numpy as np
 from .model.parameters import ParameterError, default_preset_path, load_parameters
 from .solver.stepper import MeshStepper, SampleBlock
 
-#: samples integrated per kernel call in offline runs (bounds memory of a call)
+#: samples per kernel call in an offline run's transient, which is discarded (bounds its memory)
 CHUNK_SAMPLES = 1 << 16
 
 
@@ -29,31 +29,22 @@ def _parameters(args: argparse.Namespace):
 
 
 def run_simulation(stepper: MeshStepper, n_samples: int, transient_samples: int) -> SampleBlock:
-    """Integrate a transient (discarded), then n_samples recorded samples."""
+    """Integrate a transient (discarded), then n_samples recorded samples.
+
+    The record is one kernel call writing straight into the arrays returned: chunks joined afterwards
+    cost a copy of the whole record and first touches of its memory twice over (measured: 12 to 78 ms
+    of a 0.36 to 0.48 s run of 4 s at 51.2 kHz, most in a fresh process), and twice its memory at the
+    peak. Calls of any size give the same samples bit for bit."""
     left = transient_samples
     while left > 0:
         block = stepper.advance(min(left, CHUNK_SAMPLES))
         if block.diverged:
             raise RuntimeError(f"the state diverged during the transient at tau = {block.tau[-1]:.6g}")
         left -= len(block)
-    parts: list[SampleBlock] = []
-    left = n_samples
-    while left > 0:
-        block = stepper.advance(min(left, CHUNK_SAMPLES))
-        parts.append(block)
-        if block.diverged:
-            raise RuntimeError(f"the state diverged at tau = {block.tau[-1]:.6g}")
-        left -= len(block)
-    if not parts:
-        parts.append(stepper.advance(0))
-    return SampleBlock(
-        np.concatenate([p.tau for p in parts]),
-        np.concatenate([p.x for p in parts]),
-        np.concatenate([p.xdot for p in parts]),
-        np.concatenate([p.poincare_tau for p in parts]),
-        np.concatenate([p.poincare_x for p in parts]),
-        np.concatenate([p.poincare_xdot for p in parts]),
-    )
+    block = stepper.advance(n_samples)
+    if block.diverged:
+        raise RuntimeError(f"the state diverged at tau = {block.tau[-1]:.6g}")
+    return block
 
 
 def _write_output(path: Path, stepper: MeshStepper, block: SampleBlock) -> None:

@@ -260,3 +260,27 @@ def test_summary_counts_the_run_not_the_warm_up():
     s = summary("--duration", str(1 / SAMPLE_RATE), "--transient-periods", "0")
     assert s["recorded_samples"] == 1
     assert 3 <= s["rk4_steps"] <= 4, "one sample is 3 steps (4 if a contact change cuts one); +3 for a warm-up"
+
+
+def test_a_record_longer_than_a_kernel_chunk_is_the_stepper_run_split_anyhow(tmp_path):
+    """The record (70 000 samples, more than the transient's chunks of 65 536) is the paper model's run as
+    MeshStepper gives it in calls of 997 and 1000 samples, every sample in place (call splits are bit-identical
+    by the kernel's contract): nothing dropped, repeated or shifted where the command's calls meet."""
+    from gear_dynamics_ros.cli import CHUNK_SAMPLES
+    from gear_dynamics_ros.model.parameters import default_preset_path, load_parameters
+    from gear_dynamics_ros.solver.stepper import MeshStepper
+
+    n = 70_000
+    assert n > CHUNK_SAMPLES
+    out = tmp_path / "run.npz"
+    summary("--duration", str(n / SAMPLE_RATE), *FAST, "--out", str(out))
+    st = MeshStepper(load_parameters([default_preset_path("paper")], ["transient_periods=10"]))
+    transient = math.ceil(10 * PERIOD / DTAU - 1e-9)
+    st.tune(transient + n)
+    left = transient
+    while left > 0:
+        left -= len(st.advance(min(left, 997)))
+    x = np.concatenate([st.advance(min(1000, n - k)).x for k in range(0, n, 1000)])
+    with np.load(out) as data:
+        assert data["x"].shape == (n, 15)
+        np.testing.assert_array_equal(data["x"], x)
