@@ -49,12 +49,20 @@ PARTS = (
     ("sample output", "        if not _write_sample(k, state, config, work, out):\n", "sample"),
 )
 FIRST_REPEAT_FLAG = kernel.NUM_FLAGS
+#: set: no prediction of the step and no search for contact changes at its end, so no switches and no kicks
+#: (the modes stay those of the start: the motion is wrong, the cost of everything else is right)
+NO_CONTACTS_FLAG = FIRST_REPEAT_FLAG + len(PARTS)
+#: the calls the flag skips, and what stands in for them
+CONTACT_CALLS = (
+    ("\n    hs = _predicted_step(h, h_nom, b, window, mode, mx)\n", "hs = h"),
+    ("\n        frac, which = _changes_at_end(hs, state, model, config, work, pe)\n", "frac, which = 1.0, -1"),
+)
 
 
 def breakdown_source() -> str:
     """kernel.py with each part of PARTS repeated flags[FIRST_REPEAT_FLAG + i] more times."""
     text = Path(kernel.__file__).read_text()
-    text = text.replace(f"NUM_FLAGS = {kernel.NUM_FLAGS}\n", f"NUM_FLAGS = {kernel.NUM_FLAGS + len(PARTS)}\n", 1)
+    text = text.replace(f"NUM_FLAGS = {kernel.NUM_FLAGS}\n", f"NUM_FLAGS = {NO_CONTACTS_FLAG + 1}\n", 1)
     for i, (name, line, _) in enumerate(PARTS):
         if text.count(line) != 1:
             sys.exit(f"bench_kernel_breakdown: the part {name!r} is no longer one statement of kernel.py: {line!r}")
@@ -68,6 +76,12 @@ def breakdown_source() -> str:
         text = text.replace(line, repeat + line, 1) if not call.startswith("hs =") else text.replace(
             line, line + f"{indent}for _again in range({flags}[{FIRST_REPEAT_FLAG + i}]):\n"
                          f"{indent}    hs = _predicted_step(h, h_nom, b, window, mode, mx)\n", 1)
+    for line, stand_in in CONTACT_CALLS:
+        if text.count(line) != 1:
+            sys.exit(f"bench_kernel_breakdown: {line.strip()!r} is no longer one statement of kernel.py")
+        indent = re.match(r" *", line[1:]).group(0)
+        text = text.replace(line, f"\n{indent}if flags[{NO_CONTACTS_FLAG}]:\n{indent}    {stand_in}\n{indent}else:\n"
+                                  f"{indent}    {line.strip()}\n", 1)
     return text
 
 
@@ -136,12 +150,16 @@ def main() -> None:
             sys.exit(f"bench_kernel_breakdown: repeating {name!r} changed the results; not timing")
     calls = {"trial": counters[kernel.C_TRIALS], "step": counters[kernel.C_STEPS], "sample": n}
     trials = int(counters[kernel.C_TRIALS])
-    base, parts, floor = [], [[] for _ in PARTS], []
+    _, x_frozen, frozen_counters = run(module, st, n, {len(PARTS): 1})
+    if len(x_frozen) != n or frozen_counters[kernel.C_KICKS] != 0:
+        sys.exit("bench_kernel_breakdown: the run without contact handling stopped early or switched a contact")
+    base, parts, floor, frozen = [], [[] for _ in PARTS], [], []
     for _ in range(args.repeats):
         base.append(run(module, st, n, {})[0])
         for i in range(len(PARTS)):
             parts[i].append(run(module, st, n, {i: args.extra})[0])
         floor.append(plain_floor_ns_per_step())
+        frozen.append(run(module, st, n, {len(PARTS): 1})[0])
     t0 = min(base)
     total_ns = t0 / trials * 1e9
     print(f"\npaper case, {n} samples at 51.2 kHz, {st.sub_steps} steps per sample: {trials} RK4 steps "
@@ -159,6 +177,16 @@ def main() -> None:
     print(f"| **located kernel, all** | 1 | **{total_ns:.0f}** | 100% |")
     print(f"| specialised plain-RK4 floor (bench_rk4_floor.py), same rounds | 1 | {min(floor):.0f} | "
           f"{min(floor) / total_ns:.0%} |")
+    frozen_trials = int(frozen_counters[kernel.C_TRIALS])
+    frozen_ns = min(frozen) / frozen_trials * 1e9
+    print("\n| the located kernel without its contact handling, same rounds | RK4 steps | ns per RK4 step | "
+          "of the whole kernel's |")
+    print("|---|---|---|---|")
+    print(f"| no prediction, no search for changes, no switches or kicks (modes frozen: the motion wrong, the rest's "
+          f"cost right) | {frozen_trials} | {frozen_ns:.0f} | {frozen_ns / total_ns:.0%} |")
+    print(f"| so the contact handling in place, per RK4 step of the real run | - | "
+          f"{min(base) * 1e9 / trials - frozen_ns * frozen_trials / trials:.0f} | "
+          f"{1 - frozen_ns * frozen_trials / (min(base) * 1e9):.0%} |")
     print(f"\nreal-time factor at 51.2 kHz from the kernel's CPU time: {args.seconds / t0:.2f}")
 
 
