@@ -52,7 +52,10 @@ FIRST_REPEAT_FLAG = kernel.NUM_FLAGS
 #: set: no prediction of the step and no search for contact changes at its end, so no switches and no kicks
 #: (the modes stay those of the start: the motion is wrong, the cost of everything else is right)
 NO_CONTACTS_FLAG = FIRST_REPEAT_FLAG + len(PARTS)
-#: the calls the flag skips, and what stands in for them
+#: set: no Poincare events, so no steps cut at them and no event records (the cost of everything else is right)
+NO_EVENTS_FLAG = NO_CONTACTS_FLAG + 1
+EVENT_TEST = "\n        is_event = t_ev <= target\n"
+#: the calls the contact flag skips, and what stands in for them
 CONTACT_CALLS = (
     ("\n    hs = _predicted_step(h, h_nom, b, window, mode, mx)\n", "hs = h"),
     ("\n        frac, which = _changes_at_end(hs, state, model, config, work, pe)\n", "frac, which = 1.0, -1"),
@@ -62,7 +65,7 @@ CONTACT_CALLS = (
 def breakdown_source() -> str:
     """kernel.py with each part of PARTS repeated flags[FIRST_REPEAT_FLAG + i] more times."""
     text = Path(kernel.__file__).read_text()
-    text = text.replace(f"NUM_FLAGS = {kernel.NUM_FLAGS}\n", f"NUM_FLAGS = {NO_CONTACTS_FLAG + 1}\n", 1)
+    text = text.replace(f"NUM_FLAGS = {kernel.NUM_FLAGS}\n", f"NUM_FLAGS = {NO_EVENTS_FLAG + 1}\n", 1)
     for i, (name, line, _) in enumerate(PARTS):
         if text.count(line) != 1:
             sys.exit(f"bench_kernel_breakdown: the part {name!r} is no longer one statement of kernel.py: {line!r}")
@@ -82,6 +85,9 @@ def breakdown_source() -> str:
         indent = re.match(r" *", line[1:]).group(0)
         text = text.replace(line, f"\n{indent}if flags[{NO_CONTACTS_FLAG}]:\n{indent}    {stand_in}\n{indent}else:\n"
                                   f"{indent}    {line.strip()}\n", 1)
+    if text.count(EVENT_TEST) != 1:
+        sys.exit(f"bench_kernel_breakdown: {EVENT_TEST.strip()!r} is no longer one statement of kernel.py")
+    text = text.replace(EVENT_TEST, f"{EVENT_TEST[:-1]} and not work[7][{NO_EVENTS_FLAG}]\n", 1)
     return text
 
 
@@ -153,13 +159,18 @@ def main() -> None:
     _, x_frozen, frozen_counters = run(module, st, n, {len(PARTS): 1})
     if len(x_frozen) != n or frozen_counters[kernel.C_KICKS] != 0:
         sys.exit("bench_kernel_breakdown: the run without contact handling stopped early or switched a contact")
-    base, parts, floor, frozen = [], [[] for _ in PARTS], [], []
+    no_events = {len(PARTS): 1, len(PARTS) + 1: 1}
+    _, x_smooth, smooth_counters = run(module, st, n, no_events)
+    if len(x_smooth) != n or smooth_counters[kernel.C_KICKS] != 0:
+        sys.exit("bench_kernel_breakdown: the run without contacts and events stopped early or switched a contact")
+    base, parts, floor, frozen, smooth = [], [[] for _ in PARTS], [], [], []
     for _ in range(args.repeats):
         base.append(run(module, st, n, {})[0])
         for i in range(len(PARTS)):
             parts[i].append(run(module, st, n, {i: args.extra})[0])
         floor.append(plain_floor_ns_per_step())
         frozen.append(run(module, st, n, {len(PARTS): 1})[0])
+        smooth.append(run(module, st, n, no_events)[0])
     t0 = min(base)
     total_ns = t0 / trials * 1e9
     print(f"\npaper case, {n} samples at 51.2 kHz, {st.sub_steps} steps per sample: {trials} RK4 steps "
@@ -187,6 +198,13 @@ def main() -> None:
     print(f"| so the contact handling in place, per RK4 step of the real run | - | "
           f"{min(base) * 1e9 / trials - frozen_ns * frozen_trials / trials:.0f} | "
           f"{1 - frozen_ns * frozen_trials / (min(base) * 1e9):.0%} |")
+    smooth_trials = int(smooth_counters[kernel.C_TRIALS])
+    smooth_ns = min(smooth) / smooth_trials * 1e9
+    print(f"| no contact handling and no Poincare events (no steps cut at them, no event records) | {smooth_trials} | "
+          f"{smooth_ns:.0f} | {smooth_ns / total_ns:.0%} |")
+    print(f"| so the events in place, per RK4 step of the run without contact handling | - | "
+          f"{frozen_ns - smooth_ns * smooth_trials / frozen_trials:.0f} | "
+          f"{(min(frozen) - min(smooth)) / (min(base)):.0%} |")
     print(f"\nreal-time factor at 51.2 kHz from the kernel's CPU time: {args.seconds / t0:.2f}")
 
 
