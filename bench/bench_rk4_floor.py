@@ -8,7 +8,7 @@ The real-time-factor target (15 at 51.2 kHz, error <= 1e-4) leaves a budget per 
 written lean for the structure, each floor with the per-sample output of all mesh displacements
 and velocities. Two floors put the planets of all stages in one array of lanes, each lane with
 its stage's sun and carrier, and take the excitation from the rotated stage phases in one pass;
-the third is specialised further. Three floors:
+the other two are specialised further. Four floors:
 
 - plain RK4 on lanes, g(x) evaluated in the right-hand side without branches (second order at
   the kinks);
@@ -24,13 +24,16 @@ the third is specialised further. Three floors:
   displacements, 11 velocities), the four stage vectors and one scratch vector allocated once per
   call; the excitation of every mesh at the step's start, middle and end in one pass, the stage
   phases rotated and re-seeded from sin/cos every 256 steps; g(x) = x - max(-b, min(b, x)). It is
-  the package's plain RK4 to round-off, so it measures the floor rather than arguing it.
+  the package's plain RK4 to round-off, so it measures the floor rather than arguing it;
+- RK4 in frozen contact modes specialised: the same source with the frozen-mode force table
+  (K = act kappa, C = K (ebar + off) + zeta debar, filled in the excitation pass, the modes those of
+  the start) in place of g(x): the located scheme's arithmetic between contact changes, as lean.
 
 None handles contact changes, so none is a solver; each is a lower bound on what a kernel at the
 default step costs. Before timing, each floor's right-hand side must equal the kernel's own at
 random states with mixed contact modes, and each run must reproduce the package's own plain RK4
 to round-off over the samples before the first Poincare event (where the package cuts a step and
-the floors do not): the plain floors on the paper train, the frozen one at backlash 0, where every
+the floors do not): the plain floors on the paper train, the frozen ones at backlash 0, where every
 mesh stays in contact and frozen modes are exact. Then they are timed alternately with the
 package's located kernel (the default) and plain kernel, best and median of --repeats rounds. The
 plain steppers run at the located scheme's 3 steps per sample (their tolerance widened to 0.1:
@@ -327,23 +330,30 @@ class FloorRK4:
 # rows of the specialised kernel's excitation table, per evaluation point: ebar, debar/dtau, kappa (the kernel's
 # E, ED, KAP, so that a slice of its table is one of these)
 SP_E, SP_ED, SP_KAP = range(3)
+# the frozen-mode variant's rows: E and ED as above, then the frozen-mode force table's K = act kappa and
+# C = K (ebar + off) + zeta debar (force = K (A u) + zeta (A v) - C, as kernel.rhs_frozen)
+SP_KK, SP_CC = 2, 3
 assert (SP_E, SP_ED, SP_KAP) == (kernel.E, kernel.ED, kernel.KAP)
 #: the rotated stage phases are re-seeded from sin/cos of the integrated phases every this many steps
 SP_RESEED_STEPS = 256
 
 
-def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset: np.ndarray) -> str:
+def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset: np.ndarray,
+                       frozen: bool = False) -> str:
     """numba source of rhs and advance for this train's structure (the stepper's layout: bodies of stage n
     [sun, planets, carrier] from body_offset[n], meshes [sun-planet 1..N, ring-planet 1..N] from mesh_offset[n],
     shafts after the meshes).
 
-    State y, shape (2 nb,): body displacements, then velocities. Excitation table ex, shape (3 * 3 * nm,): at
-    point p (0 start, 1 middle, 2 end of the step), row q (SP_E, SP_ED, SP_KAP), mesh l: ex[(3 p + q) nm + l].
+    State y, shape (2 nb,): body displacements, then velocities. Excitation table ex, shape (3 * rows * nm,):
+    at point p (0 start, 1 middle, 2 end of the step), row q, mesh l: ex[(rows p + q) nm + l], the rows SP_E,
+    SP_ED, SP_KAP (3). frozen: RK4 in the frozen contact modes act, off (arguments of advance, the modes of the
+    start, as the located scheme steps between contact changes), the rows SP_E, SP_ED, SP_KK, SP_CC (4).
     """
     nst = len(planets)
     nb_ = int(body_offset[-1] + planets[-1] + 2)
     nm = int(mesh_offset[-1] + 2 * planets[-1])
-    ny, npt = 2 * nb_, 3 * nm
+    rows = 4 if frozen else 3
+    ny, npt = 2 * nb_, rows * nm
     stages = []
     for n in range(nst):
         sb, npl, m0 = int(body_offset[n]), int(planets[n]), int(mesh_offset[n])
@@ -351,7 +361,8 @@ def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset
     src = [f"# generated for planets {tuple(int(p) for p in planets)}: {nb_} bodies, {nm} meshes, {nst - 1} shafts",
            "@_inline",
            "def rhs(y, ex, p, k, minv, acc0, zeta, shaft, b):",
-           "    '''k = dy/dtau at y, with the excitation of point p; g(x) = x - clip(x, -b, b).'''",
+           ("    '''k = dy/dtau at y, with the frozen-mode force table of point p.'''" if frozen else
+            "    '''k = dy/dtau at y, with the excitation of point p; g(x) = x - clip(x, -b, b).'''"),
            f"    o = p * {npt}",
            f"    for j in range({nb_}):",
            f"        k[j] = y[{nb_} + j]"]
@@ -370,12 +381,16 @@ def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset
                 f"    for i in range({npl}):",
                 f"        up = y[{sb + 1} + i]",
                 f"        vp = y[{nb_ + sb + 1} + i]",
-                f"        xs = us - up - uc - ex[o + {SP_E * nm + m0} + i]",
-                f"        xr = up - uc - ex[o + {SP_E * nm + mr} + i]",
-                f"        fs = (ex[o + {SP_KAP * nm + m0} + i] * (xs - max(-b, min(b, xs)))",
-                f"              + zeta[{m0} + i] * (vs - vp - vc - ex[o + {SP_ED * nm + m0} + i]))",
-                f"        fr = (ex[o + {SP_KAP * nm + mr} + i] * (xr - max(-b, min(b, xr)))",
-                f"              + zeta[{mr} + i] * (vp - vc - ex[o + {SP_ED * nm + mr} + i]))",
+                *([f"        fs = (ex[o + {SP_KK * nm + m0} + i] * (us - up - uc) + zeta[{m0} + i] * (vs - vp - vc)",
+                   f"              - ex[o + {SP_CC * nm + m0} + i])",
+                   f"        fr = (ex[o + {SP_KK * nm + mr} + i] * (up - uc) + zeta[{mr} + i] * (vp - vc)",
+                   f"              - ex[o + {SP_CC * nm + mr} + i])"] if frozen else
+                  [f"        xs = us - up - uc - ex[o + {SP_E * nm + m0} + i]",
+                   f"        xr = up - uc - ex[o + {SP_E * nm + mr} + i]",
+                   f"        fs = (ex[o + {SP_KAP * nm + m0} + i] * (xs - max(-b, min(b, xs)))",
+                   f"              + zeta[{m0} + i] * (vs - vp - vc - ex[o + {SP_ED * nm + m0} + i]))",
+                   f"        fr = (ex[o + {SP_KAP * nm + mr} + i] * (xr - max(-b, min(b, xr)))",
+                   f"              + zeta[{mr} + i] * (vp - vc - ex[o + {SP_ED * nm + mr} + i]))"]),
                 "        fsum_s += fs",
                 "        fsum_c += fs + fr",
                 f"        k[{nb_ + sb + 1} + i] = acc0[{sb + 1} + i] + minv[{sb + 1} + i] * (fs - fr)"]
@@ -391,7 +406,7 @@ def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset
             "",
             "@_fast",
             ("def advance(n_samples, sub_steps, dtau_sample, y, cs, ph, step, om, coef, minv, acc0, zeta, shaft, b,"
-             " out_x, out_xd):"),
+             " out_x, out_xd, act, off):"),
             "    '''Plain RK4, sub_steps per sample; per sample out_x[k], out_xd[k] = all mesh and shaft displacements",
             "    and velocities in channel order. cs (cos, sin), ph (phases, rad) and step[0] (steps taken) carry",
             "    the stage phases between calls.'''",
@@ -434,9 +449,18 @@ def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset
                 f"                kre = coef[{kernel.KRE}, l]",
                 f"                kim = coef[{kernel.KIM}, l]"]
         for p, (cc, ss) in enumerate(((f"c{n}", f"s{n}"), (f"cm{n}", f"sm{n}"), (f"ce{n}", f"se{n}"))):
-            src += [f"                ex[{(3 * p + SP_E) * nm} + l] = pre * {ss} + pim * {cc}",
-                    f"                ex[{(3 * p + SP_ED) * nm} + l] = w{n} * (pre * {cc} - pim * {ss})",
-                    f"                ex[{(3 * p + SP_KAP) * nm} + l] = km + kre * {cc} - kim * {ss}"]
+            if frozen:
+                src += [f"                e = pre * {ss} + pim * {cc}",
+                        f"                ed = w{n} * (pre * {cc} - pim * {ss})",
+                        f"                kf = act[l] * (km + kre * {cc} - kim * {ss})",
+                        f"                ex[{(rows * p + SP_E) * nm} + l] = e",
+                        f"                ex[{(rows * p + SP_ED) * nm} + l] = ed",
+                        f"                ex[{(rows * p + SP_KK) * nm} + l] = kf",
+                        f"                ex[{(rows * p + SP_CC) * nm} + l] = kf * (e + off[l]) + zeta[l] * ed"]
+            else:
+                src += [f"                ex[{(rows * p + SP_E) * nm} + l] = pre * {ss} + pim * {cc}",
+                        f"                ex[{(rows * p + SP_ED) * nm} + l] = w{n} * (pre * {cc} - pim * {ss})",
+                        f"                ex[{(rows * p + SP_KAP) * nm} + l] = km + kre * {cc} - kim * {ss}"]
     args = "minv, acc0, zeta, shaft, b"
     src += [f"            rhs(y, ex, 0, k1, {args})",
             f"            for j in range({ny}):",
@@ -455,7 +479,7 @@ def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset
     src.append("        # the sample, with the excitation at the end of the last step")
     for g in stages:
         sb, cb, npl, m0, mr = g["sb"], g["cb"], g["np"], g["m0"], g["mr"]
-        end_e, end_ed = (2 * 3 + SP_E) * nm, (2 * 3 + SP_ED) * nm
+        end_e, end_ed = (2 * rows + SP_E) * nm, (2 * rows + SP_ED) * nm
         src += [f"        us = y[{sb}]",
                 f"        uc = y[{cb}]",
                 f"        vs = y[{nb_ + sb}]",
@@ -477,20 +501,22 @@ def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset
     return "\n".join(src) + "\n"
 
 
-def compile_specialised(st: MeshStepper) -> tuple:
+def compile_specialised(st: MeshStepper, frozen: bool = False) -> tuple:
     """rhs and advance of specialised_source for the stepper's structure, as numba functions."""
-    source = specialised_source(st._body_offset, st._planets, st._mesh_offset)
+    source = specialised_source(st._body_offset, st._planets, st._mesh_offset, frozen)
     namespace = {"math": math, "np": np, "_fast": _fast, "_inline": _inline}
-    code = compile(source, f"<specialised RK4 for planets {tuple(st._planets)}>", "exec")
+    kind = "frozen-mode RK4" if frozen else "RK4"
+    code = compile(source, f"<specialised {kind} for planets {tuple(st._planets)}>", "exec")
     exec(code, namespace)  # noqa: S102 - the source generated above
     return namespace["rhs"], namespace["advance"]
 
 
 class SpecialisedRK4:
-    """The stepper's train and initial state for the specialised plain RK4 (compiled for its structure)."""
+    """The stepper's train and initial state for the specialised plain RK4 (compiled for its structure); with
+    frozen, RK4 in the contact modes of the stepper's initial state."""
 
-    def __init__(self, st: MeshStepper):
-        self.rhs, self._advance = compile_specialised(st)
+    def __init__(self, st: MeshStepper, frozen: bool = False):
+        self.rhs, self._advance = compile_specialised(st, frozen)
         self.nb = st.u.shape[0]
         self.nc = st.train.num_coordinates
         self.coef = np.ascontiguousarray(st._mesh.T)  # rows KM, KRE, KIM, PRE, PIM, ZETA; one column per mesh
@@ -510,21 +536,24 @@ class SpecialisedRK4:
         self.cs = np.array([st._c, st._s])
         self.ph = st.phase.copy()
         self.step = np.zeros(1, dtype=np.int64)
+        self.act, self.off = st._act.copy(), st._off.copy()
 
     def run(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
         """x and xdot of the next n_samples in the package's channel order (as the kernel writes them)."""
         out_x = np.empty((n_samples, self.nc))
         out_xd = np.empty((n_samples, self.nc))
         self._advance(n_samples, self.sub_steps, self.dtau_sample, self.y, self.cs, self.ph, self.step, self.om,
-                      self.coef, self.minv, self.acc0, self.zeta, self.shaft, self.b, out_x, out_xd)
+                      self.coef, self.minv, self.acc0, self.zeta, self.shaft, self.b, out_x, out_xd, self.act,
+                      self.off)
         return out_x, out_xd
 
 
-def check_right_hand_sides(st: MeshStepper, specialised_rhs, seed: int = 1) -> float:
+def check_right_hand_sides(st: MeshStepper, specialised_rhs, specialised_frozen_rhs, seed: int = 1) -> float:
     """Largest difference between the floors' and the package kernel's accelerations (rhs_plain, with g(x),
     and fill_frozen + rhs_frozen; the specialised rhs against rhs_plain) at random states, stage phases and
     contact modes (-1, 0, +1 mixed), with shaft damping made nonzero so that every term counts. The
-    specialised rhs reads its excitation at a point taken in turn (start, middle, end), the others 1e3."""
+    specialised rhs (against rhs_plain) and the specialised frozen-mode rhs (against rhs_frozen) read their
+    tables at a point taken in turn (start, middle, end), the others 1e3."""
     rng = np.random.default_rng(seed)
     shaft = st._shaft.copy()
     shaft[:, 1] = 0.3
@@ -572,6 +601,12 @@ def check_right_hand_sides(st: MeshStepper, specialised_rhs, seed: int = 1) -> f
         specialised_rhs(np.concatenate([u, v]), sp_ex.ravel(), point, dy, st._minv, st._acc0,
                         st._mesh[:, kernel.ZETA].copy(), shaft, fl.b)
         worst = max(worst, float(np.max(np.abs(dy - np.concatenate([v, ref[0]])))))
+        sp_frozen = np.full((3, 4, nm), 1e3)
+        sp_frozen[point, SP_E], sp_frozen[point, SP_ED] = ex[kernel.START, kernel.E], ex[kernel.START, kernel.ED]
+        sp_frozen[point, SP_KK], sp_frozen[point, SP_CC] = pre[kernel.START, kernel.PK], pre[kernel.START, kernel.PC]
+        specialised_frozen_rhs(np.concatenate([u, v]), sp_frozen.ravel(), point, dy, st._minv, st._acc0,
+                               st._mesh[:, kernel.ZETA].copy(), shaft, fl.b)
+        worst = max(worst, float(np.max(np.abs(dy - np.concatenate([v, ref[1]])))))
     return worst
 
 
@@ -592,11 +627,12 @@ def main() -> None:
     floor = FloorRK4(plain)
     frozen = FloorRK4(plain, frozen=True)
     specialised = SpecialisedRK4(plain)
+    specialised_frozen = SpecialisedRK4(plain, frozen=True)
 
     # Each floor must be the package's computation. First their right-hand sides against the kernel's own, at
     # random states and mixed contact modes:
-    d_rhs = check_right_hand_sides(plain, specialised.rhs)
-    print(f"floor right-hand sides (lanes: g(x), frozen modes; specialised: g(x)) against kernel.rhs_plain and"
+    d_rhs = check_right_hand_sides(plain, specialised.rhs, specialised_frozen.rhs)
+    print(f"floor right-hand sides (lanes and specialised: g(x), frozen modes) against kernel.rhs_plain and"
           f" kernel.rhs_frozen at 20 random states with mixed contact modes and shaft damping:"
           f" max difference {d_rhs:.2e}")
     if not d_rhs <= 1e-12:
@@ -608,9 +644,12 @@ def main() -> None:
     plain0 = MeshStepper(load_parameters([PAPER], ["contact_method=plain", "backlash=0",
                                                    f"tolerance={PLAIN_TOLERANCE}"]), SAMPLE_RATE)
     frozen0 = FloorRK4(plain0, frozen=True)
+    specialised_frozen0 = SpecialisedRK4(plain0, frozen=True)
     checks = (("plain, lanes", floor.advance, floor.reset, plain, 1e-9),
               ("frozen modes, lanes, backlash 0", frozen0.advance, frozen0.reset, plain0, 1e-9),
-              ("plain, specialised", specialised.run, specialised.reset, plain, 1e-12))
+              ("plain, specialised", specialised.run, specialised.reset, plain, 1e-12),
+              ("frozen modes, specialised, backlash 0", specialised_frozen0.run, specialised_frozen0.reset, plain0,
+               1e-9))
     for name, go, reset, st, tol in checks:
         n_check = int(2.0 * math.pi / st._omega[0] / st.dtau_sample)
         st.reset()
@@ -635,6 +674,9 @@ def main() -> None:
                                                       frozen.sub_steps),
         "floor: plain RK4, specialised": (lambda: specialised.reset(plain), lambda: specialised.run(n),
                                           specialised.sub_steps),
+        "floor: RK4 in frozen contact modes, specialised": (lambda: specialised_frozen.reset(plain),
+                                                            lambda: specialised_frozen.run(n),
+                                                            specialised_frozen.sub_steps),
     }
     walls = {name: [] for name in runs}
     for _ in range(args.repeats):
