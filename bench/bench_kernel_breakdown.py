@@ -13,6 +13,13 @@ All runs alternate within each round on the paper case at 51.2 kHz; times are th
 time, best of --repeats, which other processes on the machine disturb least. The plain step of
 bench_rk4_floor.py's specialised floor (RK4 on g(x), nothing else) is timed in the same rounds.
 
+Then the same copy runs with parts switched off, each run adding one to the last: without the
+contact handling (no prediction, no search for changes, so no switches or kicks: the modes stay
+those of the start, the motion is wrong, the cost of the rest right); without Poincare events as
+well; and without the mesh states only the contact handling reads. What is left is the step the
+located scheme integrates between contact changes, timed against bench_rk4_floor.py's specialised
+frozen-mode floor, the same arithmetic written lean, in the same rounds.
+
 The copy is written to bench/generated/ (numba caches it there; the first run compiles it, a few
 minutes).
 """
@@ -55,6 +62,11 @@ NO_CONTACTS_FLAG = FIRST_REPEAT_FLAG + len(PARTS)
 #: set: no Poincare events, so no steps cut at them and no event records (the cost of everything else is right)
 NO_EVENTS_FLAG = NO_CONTACTS_FLAG + 1
 EVENT_TEST = "\n        is_event = t_ev <= target\n"
+#: set: nor the mesh states only the contact handling reads (the start's mesh accelerations, the end's mesh
+#: state), so what is left is the step the located scheme integrates between contact changes
+NO_MESH_STATES_FLAG = NO_EVENTS_FLAG + 1
+MESH_STATE_CALLS = ("\n    mesh_accel(w, W_K1, ex, ps, mx, XDD0)\n",
+                    "\n        mesh_state(w, W_NEW_U, W_NEW_V, ex, pe, mx, X1, mx, XD1)\n")
 #: the calls the contact flag skips, and what stands in for them
 CONTACT_CALLS = (
     ("\n    hs = _predicted_step(h, h_nom, b, window, mode, mx)\n", "hs = h"),
@@ -65,7 +77,7 @@ CONTACT_CALLS = (
 def breakdown_source() -> str:
     """kernel.py with each part of PARTS repeated flags[FIRST_REPEAT_FLAG + i] more times."""
     text = Path(kernel.__file__).read_text()
-    text = text.replace(f"NUM_FLAGS = {kernel.NUM_FLAGS}\n", f"NUM_FLAGS = {NO_EVENTS_FLAG + 1}\n", 1)
+    text = text.replace(f"NUM_FLAGS = {kernel.NUM_FLAGS}\n", f"NUM_FLAGS = {NO_MESH_STATES_FLAG + 1}\n", 1)
     for i, (name, line, _) in enumerate(PARTS):
         if text.count(line) != 1:
             sys.exit(f"bench_kernel_breakdown: the part {name!r} is no longer one statement of kernel.py: {line!r}")
@@ -88,6 +100,11 @@ def breakdown_source() -> str:
     if text.count(EVENT_TEST) != 1:
         sys.exit(f"bench_kernel_breakdown: {EVENT_TEST.strip()!r} is no longer one statement of kernel.py")
     text = text.replace(EVENT_TEST, f"{EVENT_TEST[:-1]} and not work[7][{NO_EVENTS_FLAG}]\n", 1)
+    for line in MESH_STATE_CALLS:
+        if text.count(line) != 1:
+            sys.exit(f"bench_kernel_breakdown: {line.strip()!r} is no longer one statement of kernel.py")
+        indent = re.match(r" *", line[1:]).group(0)
+        text = text.replace(line, f"\n{indent}if not flags[{NO_MESH_STATES_FLAG}]:\n{indent}    {line.strip()}\n", 1)
     return text
 
 
@@ -142,12 +159,14 @@ def main() -> None:
 
     plain = SpecialisedRK4(st)
     plain.run(2)
+    frozen_plain = SpecialisedRK4(st, frozen=True)
+    frozen_plain.run(2)
 
-    def plain_floor_ns_per_step() -> float:
-        plain.reset(st)
+    def floor_ns_per_step(floor) -> float:
+        floor.reset(st)
         start = time.thread_time()
-        plain.run(n)
-        return (time.thread_time() - start) / (n * plain.sub_steps) * 1e9
+        floor.run(n)
+        return (time.thread_time() - start) / (n * floor.sub_steps) * 1e9
 
     _, x_base, counters = run(module, st, n, {})
     for i, (name, _, _) in enumerate(PARTS):
@@ -163,14 +182,20 @@ def main() -> None:
     _, x_smooth, smooth_counters = run(module, st, n, no_events)
     if len(x_smooth) != n or smooth_counters[kernel.C_KICKS] != 0:
         sys.exit("bench_kernel_breakdown: the run without contacts and events stopped early or switched a contact")
-    base, parts, floor, frozen, smooth = [], [[] for _ in PARTS], [], [], []
+    bare = {**no_events, len(PARTS) + 2: 1}
+    _, x_bare, bare_counters = run(module, st, n, bare)
+    if len(x_bare) != n or bare_counters[kernel.C_KICKS] != 0:
+        sys.exit("bench_kernel_breakdown: the run without contacts, events and mesh states stopped early")
+    base, parts, floor, frozen, smooth, lean, frozen_floor = [], [[] for _ in PARTS], [], [], [], [], []
     for _ in range(args.repeats):
         base.append(run(module, st, n, {})[0])
         for i in range(len(PARTS)):
             parts[i].append(run(module, st, n, {i: args.extra})[0])
-        floor.append(plain_floor_ns_per_step())
+        floor.append(floor_ns_per_step(plain))
+        frozen_floor.append(floor_ns_per_step(frozen_plain))
         frozen.append(run(module, st, n, {len(PARTS): 1})[0])
         smooth.append(run(module, st, n, no_events)[0])
+        lean.append(run(module, st, n, bare)[0])
     t0 = min(base)
     total_ns = t0 / trials * 1e9
     print(f"\npaper case, {n} samples at 51.2 kHz, {st.sub_steps} steps per sample: {trials} RK4 steps "
@@ -205,6 +230,11 @@ def main() -> None:
     print(f"| so the events in place, per RK4 step of the run without contact handling | - | "
           f"{frozen_ns - smooth_ns * smooth_trials / frozen_trials:.0f} | "
           f"{(min(frozen) - min(smooth)) / (min(base)):.0%} |")
+    bare_ns = min(lean) / int(bare_counters[kernel.C_TRIALS]) * 1e9
+    print(f"| and without the mesh states only the contact handling reads (the start's mesh accelerations, the end's "
+          f"mesh state) | {int(bare_counters[kernel.C_TRIALS])} | {bare_ns:.0f} | {bare_ns / total_ns:.0%} |")
+    print(f"| specialised frozen-mode RK4 floor (bench_rk4_floor.py), same rounds | - | {min(frozen_floor):.0f} | "
+          f"{min(frozen_floor) / total_ns:.0%} |")
     print(f"\nreal-time factor at 51.2 kHz from the kernel's CPU time: {args.seconds / t0:.2f}")
 
 
