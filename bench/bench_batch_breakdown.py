@@ -21,7 +21,6 @@ over the passes' time per lane trial step.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -32,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_batch import PAPER, operating_point
+from bench_kernel_breakdown import load_generated_module
 
 from gear_dynamics_ros.model.parameters import load_parameters
 from gear_dynamics_ros.solver import batch_kernel, structures
@@ -67,17 +67,7 @@ def breakdown_source() -> str:
 
 
 def load_breakdown_kernel():
-    folder = ROOT / "bench" / "generated"
-    folder.mkdir(exist_ok=True)
-    path = folder / "batch_kernel_breakdown.py"
-    text = breakdown_source()
-    if not path.exists() or path.read_text() != text:
-        path.write_text(text)
-    spec = importlib.util.spec_from_file_location("batch_kernel_breakdown", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["batch_kernel_breakdown"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_generated_module("batch_kernel_breakdown", breakdown_source())
 
 
 def outputs(module, m: int, n: int) -> tuple:

@@ -72,6 +72,25 @@ CONTACT_CALLS = (
     ("\n    hs = _predicted_step(h, h_nom, b, window, mode, mx)\n", "hs = h"),
     ("\n        frac, which = _changes_at_end(hs, state, model, config, work, pe)\n", "frac, which = 1.0, -1"),
 )
+#: the runs with parts switched off, each adding one to the last: (what is off, the flags set)
+SWITCHED_OFF = (
+    ("contact handling", (NO_CONTACTS_FLAG,)),
+    ("contact handling and Poincare events", (NO_CONTACTS_FLAG, NO_EVENTS_FLAG)),
+    ("contact handling, Poincare events and mesh states", (NO_CONTACTS_FLAG, NO_EVENTS_FLAG, NO_MESH_STATES_FLAG)),
+)
+
+
+def _switchable(text: str, line: str, flag: int, stand_in: str | None = None) -> str:
+    """text with the statement line (one of kernel.py's, newline before and after) run only while
+    flags[flag] is 0; while it is set, stand_in runs instead (if given)."""
+    if text.count(line) != 1:
+        sys.exit(f"bench_kernel_breakdown: {line.strip()!r} is no longer one statement of kernel.py")
+    indent = re.match(r" *", line[1:]).group(0)
+    if stand_in is None:
+        guarded = f"\n{indent}if not flags[{flag}]:\n{indent}    {line.strip()}\n"
+    else:
+        guarded = f"\n{indent}if flags[{flag}]:\n{indent}    {stand_in}\n{indent}else:\n{indent}    {line.strip()}\n"
+    return text.replace(line, guarded, 1)
 
 
 def breakdown_source() -> str:
@@ -92,34 +111,32 @@ def breakdown_source() -> str:
             line, line + f"{indent}for _again in range({flags}[{FIRST_REPEAT_FLAG + i}]):\n"
                          f"{indent}    hs = _predicted_step(h, h_nom, b, window, mode, mx)\n", 1)
     for line, stand_in in CONTACT_CALLS:
-        if text.count(line) != 1:
-            sys.exit(f"bench_kernel_breakdown: {line.strip()!r} is no longer one statement of kernel.py")
-        indent = re.match(r" *", line[1:]).group(0)
-        text = text.replace(line, f"\n{indent}if flags[{NO_CONTACTS_FLAG}]:\n{indent}    {stand_in}\n{indent}else:\n"
-                                  f"{indent}    {line.strip()}\n", 1)
+        text = _switchable(text, line, NO_CONTACTS_FLAG, stand_in)
     if text.count(EVENT_TEST) != 1:
         sys.exit(f"bench_kernel_breakdown: {EVENT_TEST.strip()!r} is no longer one statement of kernel.py")
     text = text.replace(EVENT_TEST, f"{EVENT_TEST[:-1]} and not work[7][{NO_EVENTS_FLAG}]\n", 1)
     for line in MESH_STATE_CALLS:
-        if text.count(line) != 1:
-            sys.exit(f"bench_kernel_breakdown: {line.strip()!r} is no longer one statement of kernel.py")
-        indent = re.match(r" *", line[1:]).group(0)
-        text = text.replace(line, f"\n{indent}if not flags[{NO_MESH_STATES_FLAG}]:\n{indent}    {line.strip()}\n", 1)
+        text = _switchable(text, line, NO_MESH_STATES_FLAG)
     return text
 
 
-def load_breakdown_kernel():
+def load_generated_module(name: str, text: str):
+    """text as the module name, written to bench/generated/ (rewritten only when it changed, so that numba's
+    cache beside it stays valid) and imported."""
     folder = ROOT / "bench" / "generated"
     folder.mkdir(exist_ok=True)
-    path = folder / "kernel_breakdown.py"
-    text = breakdown_source()
+    path = folder / f"{name}.py"
     if not path.exists() or path.read_text() != text:
         path.write_text(text)
-    spec = importlib.util.spec_from_file_location("kernel_breakdown", path)
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
-    sys.modules["kernel_breakdown"] = module
+    sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def load_breakdown_kernel():
+    return load_generated_module("kernel_breakdown", breakdown_source())
 
 
 def run(module, st: MeshStepper, n: int, repeats_of: dict[int, int]) -> tuple[float, np.ndarray, np.ndarray]:
@@ -175,27 +192,24 @@ def main() -> None:
             sys.exit(f"bench_kernel_breakdown: repeating {name!r} changed the results; not timing")
     calls = {"trial": counters[kernel.C_TRIALS], "step": counters[kernel.C_STEPS], "sample": n}
     trials = int(counters[kernel.C_TRIALS])
-    _, x_frozen, frozen_counters = run(module, st, n, {len(PARTS): 1})
-    if len(x_frozen) != n or frozen_counters[kernel.C_KICKS] != 0:
-        sys.exit("bench_kernel_breakdown: the run without contact handling stopped early or switched a contact")
-    no_events = {len(PARTS): 1, len(PARTS) + 1: 1}
-    _, x_smooth, smooth_counters = run(module, st, n, no_events)
-    if len(x_smooth) != n or smooth_counters[kernel.C_KICKS] != 0:
-        sys.exit("bench_kernel_breakdown: the run without contacts and events stopped early or switched a contact")
-    bare = {**no_events, len(PARTS) + 2: 1}
-    _, x_bare, bare_counters = run(module, st, n, bare)
-    if len(x_bare) != n or bare_counters[kernel.C_KICKS] != 0:
-        sys.exit("bench_kernel_breakdown: the run without contacts, events and mesh states stopped early")
-    base, parts, floor, frozen, smooth, lean, frozen_floor = [], [[] for _ in PARTS], [], [], [], [], []
+    off_flags = [{flag - FIRST_REPEAT_FLAG: 1 for flag in flags} for _, flags in SWITCHED_OFF]
+    off_trials = []
+    for (what, _), flags in zip(SWITCHED_OFF, off_flags):
+        _, x, c = run(module, st, n, flags)
+        if len(x) != n or c[kernel.C_KICKS] != 0:
+            sys.exit(f"bench_kernel_breakdown: the run without {what} stopped early or switched a contact")
+        off_trials.append(int(c[kernel.C_TRIALS]))
+    base, parts, floor, frozen_floor = [], [[] for _ in PARTS], [], []
+    off_times = [[] for _ in SWITCHED_OFF]
     for _ in range(args.repeats):
         base.append(run(module, st, n, {})[0])
         for i in range(len(PARTS)):
             parts[i].append(run(module, st, n, {i: args.extra})[0])
         floor.append(floor_ns_per_step(plain))
         frozen_floor.append(floor_ns_per_step(frozen_plain))
-        frozen.append(run(module, st, n, {len(PARTS): 1})[0])
-        smooth.append(run(module, st, n, no_events)[0])
-        lean.append(run(module, st, n, bare)[0])
+        for times, flags in zip(off_times, off_flags):
+            times.append(run(module, st, n, flags)[0])
+    (frozen, smooth, lean), (frozen_trials, smooth_trials, bare_trials) = off_times, off_trials
     t0 = min(base)
     total_ns = t0 / trials * 1e9
     print(f"\npaper case, {n} samples at 51.2 kHz, {st.sub_steps} steps per sample: {trials} RK4 steps "
@@ -213,7 +227,6 @@ def main() -> None:
     print(f"| **located kernel, all** | 1 | **{total_ns:.0f}** | 100% |")
     print(f"| specialised plain-RK4 floor (bench_rk4_floor.py), same rounds | 1 | {min(floor):.0f} | "
           f"{min(floor) / total_ns:.0%} |")
-    frozen_trials = int(frozen_counters[kernel.C_TRIALS])
     frozen_ns = min(frozen) / frozen_trials * 1e9
     print("\n| the located kernel without its contact handling, same rounds | RK4 steps | ns per RK4 step | "
           "of the whole kernel's |")
@@ -223,16 +236,15 @@ def main() -> None:
     print(f"| so the contact handling in place, per RK4 step of the real run | - | "
           f"{min(base) * 1e9 / trials - frozen_ns * frozen_trials / trials:.0f} | "
           f"{1 - frozen_ns * frozen_trials / (min(base) * 1e9):.0%} |")
-    smooth_trials = int(smooth_counters[kernel.C_TRIALS])
     smooth_ns = min(smooth) / smooth_trials * 1e9
     print(f"| no contact handling and no Poincare events (no steps cut at them, no event records) | {smooth_trials} | "
           f"{smooth_ns:.0f} | {smooth_ns / total_ns:.0%} |")
     print(f"| so the events in place, per RK4 step of the run without contact handling | - | "
           f"{frozen_ns - smooth_ns * smooth_trials / frozen_trials:.0f} | "
           f"{(min(frozen) - min(smooth)) / (min(base)):.0%} |")
-    bare_ns = min(lean) / int(bare_counters[kernel.C_TRIALS]) * 1e9
+    bare_ns = min(lean) / bare_trials * 1e9
     print(f"| and without the mesh states only the contact handling reads (the start's mesh accelerations, the end's "
-          f"mesh state) | {int(bare_counters[kernel.C_TRIALS])} | {bare_ns:.0f} | {bare_ns / total_ns:.0%} |")
+          f"mesh state) | {bare_trials} | {bare_ns:.0f} | {bare_ns / total_ns:.0%} |")
     print(f"| specialised frozen-mode RK4 floor (bench_rk4_floor.py), same rounds | - | {min(frozen_floor):.0f} | "
           f"{min(frozen_floor) / total_ns:.0%} |")
     print(f"\nreal-time factor at 51.2 kHz from the kernel's CPU time: {args.seconds / t0:.2f}")
