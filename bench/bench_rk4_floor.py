@@ -666,6 +666,7 @@ def main() -> None:
 
     n = round(args.seconds * SAMPLE_RATE)
     located.advance(2)
+    specialised_frozen.run(2)  # compiled here, not in its first timed round (the checks ran another instance)
     runs = {
         "package, located (default)": (lambda: located.reset(), lambda: located.advance(n), located.sub_steps),
         "package, plain RK4": (lambda: plain.reset(), lambda: plain.advance(n), plain.sub_steps),
