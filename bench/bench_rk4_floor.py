@@ -407,9 +407,10 @@ def specialised_source(body_offset: np.ndarray, planets: np.ndarray, mesh_offset
             "@_fast",
             ("def advance(n_samples, sub_steps, dtau_sample, y, cs, ph, step, om, coef, minv, acc0, zeta, shaft, b,"
              " out_x, out_xd, act, off):"),
-            "    '''Plain RK4, sub_steps per sample; per sample out_x[k], out_xd[k] = all mesh and shaft displacements",
-            "    and velocities in channel order. cs (cos, sin), ph (phases, rad) and step[0] (steps taken) carry",
-            "    the stage phases between calls.'''",
+            ("    '''RK4 in the frozen contact modes act, off" if frozen else "    '''Plain RK4 (act, off unused)")
+            + ", sub_steps per sample; per sample out_x[k], out_xd[k] = all mesh and shaft",
+            "    displacements and velocities in channel order. cs (cos, sin), ph (phases, rad) and step[0] (steps",
+            "    taken) carry the stage phases between calls.'''",
             "    h = dtau_sample / sub_steps",
             "    hh = 0.5 * h",
             "    h6 = h / 6.0",
