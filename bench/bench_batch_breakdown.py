@@ -123,7 +123,7 @@ def main() -> None:
     started = time.perf_counter()
     module = load_breakdown_kernel()
     base_config = (int(batch.sub_steps), MAX_SPLITS_PER_STEP, DIVERGENCE_LIMIT) + (0,) * len(PASSES)
-    _, x_base, trials = run_batch(module, lanes, m, 2, base_config)
+    run_batch(module, lanes, m, 2, base_config)  # compiles it, or loads it from the cache
     print(f"# breakdown batch kernel loaded (or compiled) in {time.perf_counter() - started:.1f} s")
 
     def config_with(i: int, extra: int) -> tuple:
