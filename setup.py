@@ -49,13 +49,13 @@ setup(
     entry_points={
         "console_scripts": [
             "gear-dynamics = gear_dynamics_ros.cli:main",
-            "sim_node = gear_dynamics_ros.nodes.sim_node:main",
-            "replay = gear_dynamics_ros.nodes.replay:main",
-            "analysis_node = gear_dynamics_ros.nodes.analysis_node:main",
-            "recorder_node = gear_dynamics_ros.nodes.recorder_node:main",
-            "view_node = gear_dynamics_ros.nodes.view_node:main",
-            "condition_node = gear_dynamics_ros.nodes.condition_node:main",
-            "fleet_node = gear_dynamics_ros.nodes.fleet_node:main",
+            "sim_node = gear_dynamics_ros.nodes.entry_points:sim_node",
+            "replay = gear_dynamics_ros.nodes.entry_points:replay",
+            "analysis_node = gear_dynamics_ros.nodes.entry_points:analysis_node",
+            "recorder_node = gear_dynamics_ros.nodes.entry_points:recorder_node",
+            "view_node = gear_dynamics_ros.nodes.entry_points:view_node",
+            "condition_node = gear_dynamics_ros.nodes.entry_points:condition_node",
+            "fleet_node = gear_dynamics_ros.nodes.entry_points:fleet_node",
         ],
     },
 )

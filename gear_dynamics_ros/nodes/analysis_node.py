@@ -27,6 +27,11 @@ Everything else runs in the executor's thread.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m: a signal before the node is up ends it quietly (entry_points.py)
+    from .entry_points import stop_quietly_during_start_up
+
+    stop_quietly_during_start_up("analysis_node")
+
 import dataclasses
 import json
 import math

@@ -21,6 +21,11 @@ pulses) is reported on /diagnostics with its one-line reason; the node goes on.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m: a signal before the node is up ends it quietly (entry_points.py)
+    from .entry_points import stop_quietly_during_start_up
+
+    stop_quietly_during_start_up("condition_node")
+
 import json
 import sys
 import time

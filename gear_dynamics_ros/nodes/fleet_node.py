@@ -25,6 +25,11 @@ simulated time: the speed every batch, the severity (which re-measures the step)
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m: a signal before the node is up ends it quietly (entry_points.py)
+    from .entry_points import stop_quietly_during_start_up
+
+    stop_quietly_during_start_up("fleet_node")
+
 import json
 import math
 import os

@@ -27,6 +27,11 @@ description, the motion verdict), so that any one file analyses and replays alon
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m: a signal before the node is up ends it quietly (entry_points.py)
+    from .entry_points import stop_quietly_during_start_up
+
+    stop_quietly_during_start_up("recorder_node")
+
 import fnmatch
 import json
 import sys

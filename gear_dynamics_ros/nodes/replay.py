@@ -26,6 +26,11 @@ unless ``--loop``; a file that cannot be played exits 2 with the reason, no trac
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m: a signal before the node is up ends it quietly (entry_points.py)
+    from .entry_points import stop_quietly_during_start_up
+
+    stop_quietly_during_start_up("replay")
+
 import argparse
 import contextlib
 import math

@@ -36,6 +36,11 @@ refused_inputs, last_refused_input, restarts, last_divergence.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m: a signal before the node is up ends it quietly (entry_points.py)
+    from .entry_points import stop_quietly_during_start_up
+
+    stop_quietly_during_start_up("sim_node")
+
 import dataclasses
 import gc
 import math

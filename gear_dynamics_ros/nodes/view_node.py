@@ -34,6 +34,11 @@ rest of the view goes on; a host or port it cannot listen on stops the node at s
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m: a signal before the node is up ends it quietly (entry_points.py)
+    from .entry_points import stop_quietly_during_start_up
+
+    stop_quietly_during_start_up("view_node")
+
 import ipaddress
 import json
 import re

@@ -13,6 +13,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -160,6 +161,40 @@ STARTED = {"recorder_node": b"topics; recording", "analysis_node": b"analysing",
 STREAMING = b"stream received"
 
 
+@pytest.mark.parametrize(("form", "name", "sig"), [("python -m", "sim_node", signal.SIGINT),
+                                                  ("console script", "sim_node", signal.SIGINT),
+                                                  ("python -m", "recorder_node", signal.SIGTERM)])
+def test_a_signal_during_the_imports_ends_the_node_with_one_line_and_status_0(ros_env, tmp_path, form, name, sig):
+    # numpy's C import of datetime turned a KeyboardInterrupt there into an ImportError and a long traceback
+    # (exit 1); the signal is sent just after numpy's import finished, while the node's other imports go on
+    command = ([sys.executable, "-m", f"gear_dynamics_ros.nodes.{name}"] if form == "python -m"
+               else [str(Path(sys.executable).parent / name)])
+    env = dict(ros_env["env"], PYTHONPROFILEIMPORTTIME="1")  # each finished import: a line on stderr
+    proc = subprocess.Popen([*command, "--ros-args", "--params-file", "config/paper.yaml", "-p",
+                             f"record_dir:={tmp_path}"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    seen = []
+    give_up = threading.Timer(90.0, proc.kill)  # a start-up that never imports numpy ends the loop below
+    give_up.start()
+    try:
+        for line in proc.stderr:
+            seen.append(line)
+            if line.split(b"|")[-1].strip() == b"numpy":
+                proc.send_signal(sig)
+                break
+        else:
+            raise AssertionError(f"no import of numpy seen:\n{b''.join(seen[-20:]).decode(errors='replace')}")
+        rest = proc.communicate(timeout=60)[1]
+    finally:
+        give_up.cancel()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    said = [line for line in rest.decode(errors="replace").splitlines() if not line.startswith("import time:")]
+    assert proc.returncode == 0, "\n".join(said[-40:])
+    assert said == [f"[INFO] [{name}]: stopped by {signal.Signals(sig).name} during start-up"], said[-40:]
+
+
 def _burn() -> subprocess.Popen:
     """Load for the other core: a busy loop in a process of its own."""
     return subprocess.Popen([sys.executable, "-c", "while True: pass"])
@@ -258,9 +293,10 @@ def test_nodes_stop_within_the_bound_in_many_cycles_under_load(ros_env, tmp_path
         for name, t in times.items():
             log = cycle_logs[name].read_text(errors="replace")
             assert t is not None, f"cycle {cycle}: {name} still running {STOP_BOUND_S:g} s after its signal:\n{log[-3000:]}"
-            # 0: a clean stop; killed by the signal, or 1 after a KeyboardInterrupt traceback: the signal came
-            # before the node's handlers (the imports; Python's own start-up exits 1 on SIGINT); the watchdog's
-            # status, with its line: a step overran and was cut short (the table shows it)
+            # 0: a clean stop (also during the node's imports, entry_points.py); killed by the signal, or 1 after
+            # a KeyboardInterrupt traceback: the signal came in Python's own start-up, before any of the
+            # package's code; the watchdog's status, with its line: a step overran and was cut short (the table
+            # shows it)
             early = codes[name] == -sig or (codes[name] == 1 and sig == signal.SIGINT
                                             and log.rstrip().endswith("KeyboardInterrupt"))
             watchdog = (codes[name] == STUCK_STATUS and "shutdown stuck" in log) or \
