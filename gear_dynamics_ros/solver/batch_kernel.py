@@ -96,6 +96,7 @@ from gear_dynamics_ros.solver.kernel import (
     _predicted_exit,
     _refine_sigma,
     _region,
+    mul_add,
 )
 
 #: planets per stage of the train this module is compiled for (structures.py rewrites this line)
@@ -173,15 +174,6 @@ _inline = nb.njit(_nrt=False, inline="always", **_FLAGS)
 _crossing_outlined = _jit(getattr(_crossing, "py_func", _crossing))
 
 
-@_inline
-def _mul_add(a, b, c):
-    """a b + c, the product rounded before the sum. Neither this module nor kernel.py lets the compiler fuse
-    multiply-adds ("contract"): the vectoriser would fuse some sums other ways than the scalar kernel's
-    compiler, and the lanes would differ from the kernel in the last bit. The calls spell out which product
-    comes first, as the kernel's expressions have it."""
-    return a * b + c
-
-
 # ---------------------------------------------------------------- per-lane arithmetic (lanes lo..hi-1)
 
 
@@ -196,13 +188,13 @@ def _excitation(F, lo, hi, rc, rs, point, derivs):
                 pre_, pim = F[(R_MESH + PRE * NM + l) * LANES + m], F[(R_MESH + PIM * NM + l) * LANES + m]
                 kre, kim = F[(R_MESH + KRE * NM + l) * LANES + m], F[(R_MESH + KIM * NM + l) * LANES + m]
                 row = R_EX + point * NEX * NM + l
-                e = _mul_add(pre_, sn, pim * cn)
+                e = mul_add(pre_, sn, pim * cn)
                 F[(row + E * NM) * LANES + m] = e
-                F[(row + ED * NM) * LANES + m] = wn * _mul_add(pre_, cn, -(pim * sn))
-                F[(row + KAP * NM) * LANES + m] = _mul_add(-kim, sn, _mul_add(kre, cn, F[(R_MESH + KM * NM + l) * LANES + m]))
+                F[(row + ED * NM) * LANES + m] = wn * mul_add(pre_, cn, -(pim * sn))
+                F[(row + KAP * NM) * LANES + m] = mul_add(-kim, sn, mul_add(kre, cn, F[(R_MESH + KM * NM + l) * LANES + m]))
                 if derivs:
                     F[(row + EDD * NM) * LANES + m] = -wn * wn * e
-                    F[(row + KD * NM) * LANES + m] = -wn * _mul_add(kre, sn, kim * cn)
+                    F[(row + KD * NM) * LANES + m] = -wn * mul_add(kre, sn, kim * cn)
 
 
 @_inline
@@ -239,7 +231,7 @@ def _fill_frozen_mesh(F, m, point, l):
     row = R_EX + point * NEX * NM + l
     k = F[(R_ACT + l) * LANES + m] * F[(row + KAP * NM) * LANES + m]
     F[(R_FROZEN + (2 * point + PK) * NM + l) * LANES + m] = k
-    F[(R_FROZEN + (2 * point + PC) * NM + l) * LANES + m] = _mul_add(
+    F[(R_FROZEN + (2 * point + PC) * NM + l) * LANES + m] = mul_add(
         k, F[(row + E * NM) * LANES + m] + F[(R_OFF + l) * LANES + m],
         F[(R_MESH + ZETA * NM + l) * LANES + m] * F[(row + ED * NM) * LANES + m])
 
@@ -270,23 +262,23 @@ def _rhs(F, ru, rv, ra, point):
             for i in range(npl):
                 p, ls, lr = sb + 1 + i, m0 + i, m0 + npl + i
                 up, vp = F[(u + p) * LANES + m], F[(v + p) * LANES + m]
-                fs = _mul_add(F[(pk + ls) * LANES + m], us - up - uc,
+                fs = mul_add(F[(pk + ls) * LANES + m], us - up - uc,
                           F[(R_MESH + ZETA * NM + ls) * LANES + m] * (vs - vp - vc)) - F[(pc + ls) * LANES + m]
-                fr = _mul_add(F[(pk + lr) * LANES + m], up - uc,
+                fr = mul_add(F[(pk + lr) * LANES + m], up - uc,
                           F[(R_MESH + ZETA * NM + lr) * LANES + m] * (vp - vc)) - F[(pc + lr) * LANES + m]
                 fsum_s += fs
                 fsum_c += fs + fr
-                F[(a + p) * LANES + m] = _mul_add(F[(R_MINV + p) * LANES + m], fs - fr, F[(R_ACC0 + p) * LANES + m])
-            F[(a + sb) * LANES + m] = _mul_add(-F[(R_MINV + sb) * LANES + m], fsum_s, F[(R_ACC0 + sb) * LANES + m])
-            F[(a + cb) * LANES + m] = _mul_add(F[(R_MINV + cb) * LANES + m], fsum_c, F[(R_ACC0 + cb) * LANES + m])
+                F[(a + p) * LANES + m] = mul_add(F[(R_MINV + p) * LANES + m], fs - fr, F[(R_ACC0 + p) * LANES + m])
+            F[(a + sb) * LANES + m] = mul_add(-F[(R_MINV + sb) * LANES + m], fsum_s, F[(R_ACC0 + sb) * LANES + m])
+            F[(a + cb) * LANES + m] = mul_add(F[(R_MINV + cb) * LANES + m], fsum_c, F[(R_ACC0 + cb) * LANES + m])
     for j in range(NST - 1):
         cb = BODY_OFFSET[j] + PLANETS[j] + 1
         sb = BODY_OFFSET[j + 1]
         for m in range(LANES):
-            f = _mul_add(F[(R_SHAFT + j) * LANES + m], F[(u + cb) * LANES + m] - F[(u + sb) * LANES + m],
+            f = mul_add(F[(R_SHAFT + j) * LANES + m], F[(u + cb) * LANES + m] - F[(u + sb) * LANES + m],
                      F[(R_SHAFT + NST - 1 + j) * LANES + m] * (F[(v + cb) * LANES + m] - F[(v + sb) * LANES + m]))
-            F[(a + cb) * LANES + m] = _mul_add(-F[(R_MINV + cb) * LANES + m], f, F[(a + cb) * LANES + m])
-            F[(a + sb) * LANES + m] = _mul_add(F[(R_MINV + sb) * LANES + m], f, F[(a + sb) * LANES + m])
+            F[(a + cb) * LANES + m] = mul_add(-F[(R_MINV + cb) * LANES + m], f, F[(a + cb) * LANES + m])
+            F[(a + sb) * LANES + m] = mul_add(F[(R_MINV + sb) * LANES + m], f, F[(a + sb) * LANES + m])
 
 
 @_inline
@@ -350,9 +342,9 @@ def _stage_rows(F, scale, rv, rk, rt_u, rt_v):
     for q in range(NBOD):
         for m in range(LANES):
             hh = scale * F[R_HS * LANES + m]
-            F[(R_W + rt_u * NBOD + q) * LANES + m] = _mul_add(hh, F[(R_W + rv * NBOD + q) * LANES + m],
+            F[(R_W + rt_u * NBOD + q) * LANES + m] = mul_add(hh, F[(R_W + rv * NBOD + q) * LANES + m],
                                                           F[(R_W + W_U * NBOD + q) * LANES + m])
-            F[(R_W + rt_v * NBOD + q) * LANES + m] = _mul_add(hh, F[(R_W + rk * NBOD + q) * LANES + m],
+            F[(R_W + rt_v * NBOD + q) * LANES + m] = mul_add(hh, F[(R_W + rk * NBOD + q) * LANES + m],
                                                           F[(R_W + W_V * NBOD + q) * LANES + m])
 
 
@@ -364,12 +356,12 @@ def _trial_pass(F, I):
         for m in range(LANES):
             rc, rs = F[(R_CS + TR_C * NST + n) * LANES + m], F[(R_CS + TR_S * NST + n) * LANES + m]
             c0, s0 = F[(R_CS + C0 * NST + n) * LANES + m], F[(R_CS + S0 * NST + n) * LANES + m]
-            cm = _mul_add(c0, rc, -(s0 * rs))
-            sm = _mul_add(s0, rc, c0 * rs)
+            cm = mul_add(c0, rc, -(s0 * rs))
+            sm = mul_add(s0, rc, c0 * rs)
             F[(R_CS + CM * NST + n) * LANES + m] = cm
             F[(R_CS + SM * NST + n) * LANES + m] = sm
-            F[(R_CS + CE * NST + n) * LANES + m] = _mul_add(cm, rc, -(sm * rs))
-            F[(R_CS + SE * NST + n) * LANES + m] = _mul_add(sm, rc, cm * rs)
+            F[(R_CS + CE * NST + n) * LANES + m] = mul_add(cm, rc, -(sm * rs))
+            F[(R_CS + SE * NST + n) * LANES + m] = mul_add(sm, rc, cm * rs)
     _excitation(F, 0, LANES, CM, SM, MID, False)
     _excitation(F, 0, LANES, CE, SE, END, True)
     for m in range(LANES):
@@ -388,11 +380,11 @@ def _trial_pass(F, I):
     for q in range(NBOD):
         for m in range(LANES):
             h6 = F[R_HS * LANES + m] / 6.0  # the sums below: 2 x is exact, so fused or not they round alike
-            F[(R_W + W_NEW_U * NBOD + q) * LANES + m] = _mul_add(h6, (
+            F[(R_W + W_NEW_U * NBOD + q) * LANES + m] = mul_add(h6, (
                 F[(R_W + W_V * NBOD + q) * LANES + m] + 2.0 * F[(R_W + W_TV2 * NBOD + q) * LANES + m]
                 + 2.0 * F[(R_W + W_TV3 * NBOD + q) * LANES + m] + F[(R_W + W_TV4 * NBOD + q) * LANES + m]),
                 F[(R_W + W_U * NBOD + q) * LANES + m])
-            F[(R_W + W_NEW_V * NBOD + q) * LANES + m] = _mul_add(h6, (
+            F[(R_W + W_NEW_V * NBOD + q) * LANES + m] = mul_add(h6, (
                 F[(R_W + W_K1 * NBOD + q) * LANES + m] + 2.0 * F[(R_W + W_K2 * NBOD + q) * LANES + m]
                 + 2.0 * F[(R_W + W_K3 * NBOD + q) * LANES + m] + F[(R_W + W_K4 * NBOD + q) * LANES + m]),
                 F[(R_W + W_V * NBOD + q) * LANES + m])
@@ -716,7 +708,7 @@ def _seek(F, I, m, at, n_samples, sub_steps, divergence_limit, out):
                 continue
             h_nom, dtau, si = F[R_HNOM * LANES + m], F[R_DTAU * LANES + m], I[I_SAMPLE * LANES + m]
             base = si * dtau  # rounded before the sum, as in the kernel (where it is computed once per sample)
-            target = _mul_add(float(j + 1), h_nom, base) if j + 1 < sub_steps else (si + 1) * dtau
+            target = mul_add(float(j + 1), h_nom, base) if j + 1 < sub_steps else (si + 1) * dtau
             t_ev = F[R_TAU * LANES + m] + (TWO_PI - F[R_PHASE * LANES + m]) / F[R_OMEGA * LANES + m]
             is_event = t_ev <= target
             I[I_EVENT * LANES + m] = is_event

@@ -70,7 +70,10 @@ import math
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
 from numba.cpython.unsafe.numbers import trailing_zeros
+from numba.extending import intrinsic
 
 #: planets per stage of the train this module is compiled for (structures.py rewrites this line)
 PLANETS = (3, 4)
@@ -124,21 +127,44 @@ STATUS_OK, STATUS_DIVERGED, STATUS_EVENT_OVERFLOW = 0, 1, 2
 # contact handling: plain RK4 on g(x); frozen modes with steps cut at located crossings
 METHOD_PLAIN, METHOD_LOCATE = 0, 1
 
-# Fused multiply-add and reciprocal flags only: they keep NaN and inf semantics, which the divergence
-# guard relies on. Hot helpers are inlined at numba's IR level. The kernel allocates nothing, so it is
-# compiled without numba's reference counting (_nrt=False): every array taken out of an argument group
-# would otherwise cost an atomic increment and decrement, and those took more time than the arithmetic.
-# no "contract" (fused multiply-adds): batch_kernel.py's vector lanes then round as this scalar code does
+# The reciprocal flag only: it keeps NaN and inf semantics, which the divergence guard relies on. Hot
+# helpers are inlined at numba's IR level. The kernel allocates nothing, so it is compiled without numba's
+# reference counting (_nrt=False): every array taken out of an argument group would otherwise cost an
+# atomic increment and decrement, and those took more time than the arithmetic. No "contract" flag: the
+# compiler would fuse multiply-adds where it likes, and batch_kernel.py's vectorised lanes other ones than
+# this scalar code; the hot ones are fused by hand instead (mul_add), the same in both.
 _FLAGS = {"cache": True, "nogil": True, "fastmath": {"arcp"}}
 _jit = nb.njit(_nrt=False, **_FLAGS)
 _inline = nb.njit(_nrt=False, inline="always", **_FLAGS)
 # the two helpers for the stepper allocate their scratch arrays
 _jit_alloc = nb.njit(**_FLAGS)
 
-if nb.config.DISABLE_JIT:  # plain Python (debugging): numba's intrinsic has no Python body
+
+
+@intrinsic
+def mul_add(typingctx, a, b, c):
+    """a b + c as LLVM's fmuladd: one fused multiply-add where the CPU has them (AVX2 machines do), else
+    the product rounded before the sum. The choice is the CPU's, not the optimiser's, so the scalar kernel
+    and the batch kernel's vectorised lanes round every such site alike. Takes float64 only."""
+    if not all(isinstance(t, types.Float) and t.bitwidth == 64 for t in (a, b, c)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        double = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(double, [double] * 3),
+                                            "llvm.fmuladd.f64")
+        return builder.call(fn, args)
+
+    return types.float64(types.float64, types.float64, types.float64), codegen
+
+
+if nb.config.DISABLE_JIT:  # plain Python (debugging): numba's intrinsics have no Python body
 
     def trailing_zeros(mask):
         return (mask & -mask).bit_length() - 1
+
+    def mul_add(a, b, c):
+        return a * b + c
 
 
 def _outlined(fn):
@@ -159,13 +185,13 @@ def excitation(cs, rc, rs, omega, mesh, ex, point, derivs):
         cn, sn, wn = cs[rc, n], cs[rs, n], omega[n]
         for l in range(MESH_OFFSET[n], MESH_OFFSET[n] + 2 * PLANETS[n]):
             pre_, pim, kre, kim = mesh[l, PRE], mesh[l, PIM], mesh[l, KRE], mesh[l, KIM]
-            e = pre_ * sn + pim * cn
+            e = mul_add(pre_, sn, pim * cn)
             ex[point, E, l] = e
-            ex[point, ED, l] = wn * (pre_ * cn - pim * sn)
-            ex[point, KAP, l] = mesh[l, KM] + kre * cn - kim * sn
+            ex[point, ED, l] = wn * mul_add(pre_, cn, -(pim * sn))
+            ex[point, KAP, l] = mul_add(-kim, sn, mul_add(kre, cn, mesh[l, KM]))
             if derivs:
                 ex[point, EDD, l] = -wn * wn * e
-                ex[point, KD, l] = -wn * (kre * sn + kim * cn)
+                ex[point, KD, l] = -wn * mul_add(kre, sn, kim * cn)
 
 
 @_inline
@@ -214,18 +240,18 @@ def _excite_frozen(cs, rc, rs, omega, mesh, act, off, ex, pre, point, store):
         cn, sn, wn = cs[rc, n], cs[rs, n], omega[n]
         for l in range(MESH_OFFSET[n], MESH_OFFSET[n] + 2 * PLANETS[n]):
             pre_, pim, kre, kim = mesh[l, PRE], mesh[l, PIM], mesh[l, KRE], mesh[l, KIM]
-            e = pre_ * sn + pim * cn
-            ed = wn * (pre_ * cn - pim * sn)
-            kap = mesh[l, KM] + kre * cn - kim * sn
+            e = mul_add(pre_, sn, pim * cn)
+            ed = wn * mul_add(pre_, cn, -(pim * sn))
+            kap = mul_add(-kim, sn, mul_add(kre, cn, mesh[l, KM]))
             k = act[l] * kap
             pre[point, PK, l] = k
-            pre[point, PC, l] = k * (e + off[l]) + mesh[l, ZETA] * ed
+            pre[point, PC, l] = mul_add(k, e + off[l], mesh[l, ZETA] * ed)
             if store:
                 ex[point, E, l] = e
                 ex[point, ED, l] = ed
                 ex[point, KAP, l] = kap
                 ex[point, EDD, l] = -wn * wn * e
-                ex[point, KD, l] = -wn * (kre * sn + kim * cn)
+                ex[point, KD, l] = -wn * mul_add(kre, sn, kim * cn)
 
 
 @_inline
@@ -236,10 +262,10 @@ def _rotate(h, h_nom, omega, cs):
             rc, rs = cs[ROT_C, n], cs[ROT_S, n]
         else:
             rc, rs = math.cos(0.5 * omega[n] * h), math.sin(0.5 * omega[n] * h)
-        cs[CM, n] = cs[C0, n] * rc - cs[S0, n] * rs
-        cs[SM, n] = cs[S0, n] * rc + cs[C0, n] * rs
-        cs[CE, n] = cs[CM, n] * rc - cs[SM, n] * rs
-        cs[SE, n] = cs[SM, n] * rc + cs[CM, n] * rs
+        cs[CM, n] = mul_add(cs[C0, n], rc, -(cs[S0, n] * rs))
+        cs[SM, n] = mul_add(cs[S0, n], rc, cs[C0, n] * rs)
+        cs[CE, n] = mul_add(cs[CM, n], rc, -(cs[SM, n] * rs))
+        cs[SE, n] = mul_add(cs[SM, n], rc, cs[CM, n] * rs)
 
 
 @_inline
@@ -275,7 +301,7 @@ def fill_frozen_mesh(ex, point, l, act, off, mesh, pre):
     """fill_frozen for mesh l alone (also after its mode switched)."""
     k = act[l] * ex[point, KAP, l]
     pre[point, PK, l] = k
-    pre[point, PC, l] = k * (ex[point, E, l] + off[l]) + mesh[l, ZETA] * ex[point, ED, l]
+    pre[point, PC, l] = mul_add(k, ex[point, E, l] + off[l], mesh[l, ZETA] * ex[point, ED, l])
 
 
 @_inline
@@ -284,9 +310,9 @@ def _shaft_forces(w, ru, rv, ra, minv, shaft):
     for j in range(NST - 1):
         cb = BODY_OFFSET[j] + PLANETS[j] + 1
         sb = BODY_OFFSET[j + 1]
-        f = shaft[j, 0] * (w[ru, cb] - w[ru, sb]) + shaft[j, 1] * (w[rv, cb] - w[rv, sb])
-        w[ra, cb] -= minv[cb] * f
-        w[ra, sb] += minv[sb] * f
+        f = mul_add(shaft[j, 0], w[ru, cb] - w[ru, sb], shaft[j, 1] * (w[rv, cb] - w[rv, sb]))
+        w[ra, cb] = mul_add(-minv[cb], f, w[ra, cb])
+        w[ra, sb] = mul_add(minv[sb], f, w[ra, sb])
 
 
 @_inline
@@ -305,13 +331,13 @@ def rhs_frozen(w, ru, rv, ra, pre, point, model):
         for i in range(npl):
             p, ls, lr = sb + 1 + i, m0 + i, m0 + npl + i
             up, vp = w[ru, p], w[rv, p]
-            fs = pre[point, PK, ls] * (us - up - uc) + mesh[ls, ZETA] * (vs - vp - vc) - pre[point, PC, ls]
-            fr = pre[point, PK, lr] * (up - uc) + mesh[lr, ZETA] * (vp - vc) - pre[point, PC, lr]
+            fs = mul_add(pre[point, PK, ls], us - up - uc, mesh[ls, ZETA] * (vs - vp - vc)) - pre[point, PC, ls]
+            fr = mul_add(pre[point, PK, lr], up - uc, mesh[lr, ZETA] * (vp - vc)) - pre[point, PC, lr]
             fsum_s += fs
             fsum_c += fs + fr
-            w[ra, p] = acc0[p] + minv[p] * (fs - fr)
-        w[ra, sb] = acc0[sb] - minv[sb] * fsum_s
-        w[ra, cb] = acc0[cb] + minv[cb] * fsum_c
+            w[ra, p] = mul_add(minv[p], fs - fr, acc0[p])
+        w[ra, sb] = mul_add(-minv[sb], fsum_s, acc0[sb])
+        w[ra, cb] = mul_add(minv[cb], fsum_c, acc0[cb])
     _shaft_forces(w, ru, rv, ra, minv, shaft)
 
 
@@ -358,21 +384,21 @@ def rk4(h, w, ex, pre, ps, pe, model, b, locate, have_k1):
     if not have_k1:
         _rhs(w, W_U, W_V, W_K1, ex, pre, ps, model, b, locate)
     for j in range(NBOD):
-        w[W_TU, j] = w[W_U, j] + hh * w[W_V, j]
-        w[W_TV2, j] = w[W_V, j] + hh * w[W_K1, j]
+        w[W_TU, j] = mul_add(hh, w[W_V, j], w[W_U, j])
+        w[W_TV2, j] = mul_add(hh, w[W_K1, j], w[W_V, j])
     _rhs(w, W_TU, W_TV2, W_K2, ex, pre, MID, model, b, locate)
     for j in range(NBOD):
-        w[W_TU, j] = w[W_U, j] + hh * w[W_TV2, j]
-        w[W_TV3, j] = w[W_V, j] + hh * w[W_K2, j]
+        w[W_TU, j] = mul_add(hh, w[W_TV2, j], w[W_U, j])
+        w[W_TV3, j] = mul_add(hh, w[W_K2, j], w[W_V, j])
     _rhs(w, W_TU, W_TV3, W_K3, ex, pre, MID, model, b, locate)
     for j in range(NBOD):
-        w[W_TU, j] = w[W_U, j] + h * w[W_TV3, j]
-        w[W_TV4, j] = w[W_V, j] + h * w[W_K3, j]
+        w[W_TU, j] = mul_add(h, w[W_TV3, j], w[W_U, j])
+        w[W_TV4, j] = mul_add(h, w[W_K3, j], w[W_V, j])
     _rhs(w, W_TU, W_TV4, W_K4, ex, pre, pe, model, b, locate)
     h6 = h / 6.0
     for j in range(NBOD):
-        w[W_NEW_U, j] = w[W_U, j] + h6 * (w[W_V, j] + 2.0 * w[W_TV2, j] + 2.0 * w[W_TV3, j] + w[W_TV4, j])
-        w[W_NEW_V, j] = w[W_V, j] + h6 * (w[W_K1, j] + 2.0 * w[W_K2, j] + 2.0 * w[W_K3, j] + w[W_K4, j])
+        w[W_NEW_U, j] = mul_add(h6, w[W_V, j] + 2.0 * w[W_TV2, j] + 2.0 * w[W_TV3, j] + w[W_TV4, j], w[W_U, j])
+        w[W_NEW_V, j] = mul_add(h6, w[W_K1, j] + 2.0 * w[W_K2, j] + 2.0 * w[W_K3, j] + w[W_K4, j], w[W_V, j])
 
 
 @_inline
@@ -934,7 +960,7 @@ def _integrate_sample(state, model, config, work, out, counters, pending):
     ok = True
     j = 0
     while j < sub_steps:
-        target = base + (j + 1) * h_nom if j + 1 < sub_steps else (sample_index[0] + 1) * dtau_sample
+        target = mul_add(float(j + 1), h_nom, base) if j + 1 < sub_steps else (sample_index[0] + 1) * dtau_sample
         t_ev = tau[0] + (TWO_PI - phase[0]) / omega[0]
         is_event = t_ev <= target
         if is_event:
