@@ -140,7 +140,6 @@ _inline = nb.njit(_nrt=False, inline="always", **_FLAGS)
 _jit_alloc = nb.njit(**_FLAGS)
 
 
-
 @intrinsic
 def mul_add(typingctx, a, b, c):
     """a b + c as LLVM's fmuladd: one fused multiply-add where the CPU has them (AVX2 machines do), else
